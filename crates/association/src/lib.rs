@@ -1,0 +1,1 @@
+//! cps-association (being written).

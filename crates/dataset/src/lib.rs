@@ -1,0 +1,1 @@
+//! cps-dataset (being written).

@@ -1,0 +1,1 @@
+//! cps-filters (being written).

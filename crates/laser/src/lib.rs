@@ -1,0 +1,1 @@
+//! cps-laser (being written).

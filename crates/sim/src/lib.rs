@@ -1,0 +1,1 @@
+//! cps-sim (being written).

@@ -1,0 +1,1 @@
+//! Tsai calibration: coplanar, non-coplanar, full optimisation, multi-view.

@@ -1,0 +1,1 @@
+//! The Tsai camera model (owned by the calibration part; see `calib`).

@@ -1,0 +1,1 @@
+//! Vertical edges from images as uncertain projection rays.

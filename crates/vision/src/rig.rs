@@ -1,0 +1,1 @@
+//! The trinocular rig and the laser–camera calibration.

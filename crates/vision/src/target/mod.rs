@@ -1,0 +1,1 @@
+//! Calibration targets in images: chessboard and the CPS square-grid pattern.

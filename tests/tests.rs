@@ -1,0 +1,7 @@
+//! End-to-end tests of the whole pipeline (one integration binary).
+
+#[test]
+fn crates_link() {
+    let x = cps::spmodel::Location::new(1.0, 2.0, 0.5);
+    assert!((x.compose(&x.inverse()).x).abs() < 1e-12);
+}
