@@ -10,3 +10,7 @@ pub use cps_laser as laser;
 pub use cps_sim as sim;
 pub use cps_spmodel as spmodel;
 pub use cps_vision as vision;
+
+pub mod eval;
+pub mod io;
+pub mod plot;
