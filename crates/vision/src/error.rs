@@ -13,6 +13,104 @@ pub enum VisionError {
         /// The parameter's name.
         name: &'static str,
     },
+    /// A camera or sensor parameter is outside its valid range (f ≤ 0, dx ≤ 0, sx ≤ 0, a
+    /// rotation that is not orthonormal, …).
+    #[error("camera parameter {name} = {value} is out of range")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A point is not in front of the camera (`z_c ≤ 0` in the camera frame, mm).
+    #[error("point at z_c = {zc} mm is not in front of the camera")]
+    BehindCamera {
+        /// The point's depth in the camera frame [mm].
+        zc: f64,
+    },
+    /// An undistorted sensor radius lies beyond the fold of a negative κ1: no distorted
+    /// point maps onto it (radii in mm on the sensor).
+    #[error("undistorted radius {ru} mm is beyond the distortion fold at {max} mm")]
+    BeyondDistortionFold {
+        /// The undistorted radius [mm].
+        ru: f64,
+        /// The largest undistorted radius the model reaches [mm].
+        max: f64,
+    },
+    /// A calibration point (world or image coordinate) is NaN or infinite.
+    #[error("non-finite calibration point at index {index} (view {view})")]
+    NonFinitePoint {
+        /// Index of the view (0 for single-view data).
+        view: usize,
+        /// Index of the point in its view.
+        index: usize,
+    },
+    /// The world and image point lists of a view differ in length.
+    #[error("view {view}: {world} world points but {image} image points")]
+    PointCountMismatch {
+        /// Index of the view.
+        view: usize,
+        /// Number of world points.
+        world: usize,
+        /// Number of image points.
+        image: usize,
+    },
+    /// Fewer calibration points (or views) than the method needs.
+    #[error("{method} needs at least {needed} points, got {got}")]
+    TooFewPoints {
+        /// The calibration method.
+        method: &'static str,
+        /// The minimum.
+        needed: usize,
+        /// How many were given.
+        got: usize,
+    },
+    /// Coplanar calibration was given a point off the `z_w = 0` plane.
+    #[error("coplanar calibration: point {index} of view {view} has z_w = {z} mm, not 0")]
+    NotCoplanar {
+        /// Index of the view.
+        view: usize,
+        /// Index of the point.
+        index: usize,
+        /// Its `z_w` [mm].
+        z: f64,
+    },
+    /// The calibration data do not determine the camera (Ty ≈ 0, plane seen head-on,
+    /// collinear points, rank-deficient linear system, handedness problem, …).
+    #[error("degenerate calibration data: {reason}")]
+    DegenerateCalibration {
+        /// Why the estimate is undetermined.
+        reason: String,
+    },
+    /// A nonlinear refinement did not converge; the best estimate is kept.
+    #[error("{stage}: the optimisation did not converge ({reason})")]
+    NoConvergence {
+        /// The calibration stage.
+        stage: &'static str,
+        /// What the solver reported.
+        reason: String,
+        /// The best camera found.
+        best: Box<crate::camera::Camera>,
+    },
+    /// A Willson-format calibration file could not be read.
+    #[error("cannot read calibration file {file}: {source}")]
+    CalibrationIo {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A line of a Willson-format calibration file is malformed.
+    #[error("{file}:{line}: {message}")]
+    CalibrationParse {
+        /// The file (or `<string>`).
+        file: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
 
     // ---- calibration targets, rig, laser–camera calibration (target/, rig.rs) ----
 
