@@ -113,6 +113,64 @@ pub enum VisionError {
     },
 
     // ---- calibration targets, rig, laser–camera calibration (target/, rig.rs) ----
+    /// An image is empty or too small for the target detector (its size is given).
+    #[error("image of {width}x{height} pixels is too small for target detection (at least {min}x{min} needed)")]
+    TargetImageTooSmall {
+        /// Image width in pixels.
+        width: u32,
+        /// Image height in pixels.
+        height: u32,
+        /// Minimum side in pixels.
+        min: u32,
+    },
+    /// An image file could not be read or decoded (not an image, truncated, …).
+    #[error("cannot read image {path}: {reason}")]
+    ImageRead {
+        /// The file.
+        path: String,
+        /// What the decoder said.
+        reason: String,
+    },
+    /// A target description is invalid (zero rows, non-positive square size, …).
+    #[error("invalid target description: {reason}")]
+    InvalidTarget {
+        /// What is wrong.
+        reason: String,
+    },
+    /// The target was not found in an image; `reason` says what was seen instead
+    /// (no corner candidates, a partial grid of a given size, a grid of the wrong size, …).
+    #[error("target not found in image {image}: {reason}")]
+    TargetNotFound {
+        /// Index (or name) of the image in the input list; `?` when unknown.
+        image: String,
+        /// Why the detection failed.
+        reason: String,
+    },
+    /// Too few observations (views, correspondences, edge sightings) for an estimate.
+    #[error("{what}: {found} given, at least {needed} needed")]
+    TooFewObservations {
+        /// What was counted.
+        what: &'static str,
+        /// How many were given.
+        found: usize,
+        /// How many are needed.
+        needed: usize,
+    },
+    /// An input value is NaN or infinite.
+    #[error("non-finite input {what} at index {index}")]
+    NonFiniteInput {
+        /// The kind of input.
+        what: &'static str,
+        /// Index of the offending item.
+        index: usize,
+    },
+    /// The data do not determine the estimate (singular normal equations: all
+    /// observations in one direction, coincident points, …).
+    #[error("degenerate configuration: {reason}")]
+    Degenerate {
+        /// Why the estimate is undetermined.
+        reason: String,
+    },
 
     // ---- vertical edges and rays (edges/) ----
 
