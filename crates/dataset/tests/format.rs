@@ -1,0 +1,517 @@
+//! Round trip and validation of dataset format v1 through the public API.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::fs;
+use std::path::Path;
+
+use cps_dataset::*;
+use cps_spmodel::Location;
+use proptest::prelude::*;
+
+fn camera(name: &str) -> CameraSensor {
+    CameraSensor {
+        name: name.to_owned(),
+        width: 512,
+        height: 512,
+        pixel_format: "gray8".to_owned(),
+        model: TsaiCamera {
+            rotation: [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]],
+            translation: [0.1, 1.2, -0.05],
+            f: 6.1,
+            kappa1: 2.5e-3,
+            cx: 256.3,
+            cy: 255.1,
+            sx: 1.0021,
+            dx: 0.0116,
+            dy: 0.0116,
+        },
+        pixel_sigma: 0.5,
+    }
+}
+
+/// A dataset using every part of the format.
+fn full_dataset(steps: usize) -> Dataset {
+    let mut m = Manifest::new(
+        "full",
+        Source {
+            kind: SourceKind::Simulated,
+            origin: "test".to_owned(),
+            seed: Some(42),
+            inputs: vec!["data/scenarios/cps-lab.toml".to_owned()],
+        },
+    );
+    m.description = "every file".to_owned();
+    m.time_origin = Some(1_248_444_175.103);
+    m.odometry = Some(OdometryNoise {
+        translation_per_metre: 0.02,
+        translation_floor: 0.001,
+        rotation_per_radian: 0.03,
+        rotation_per_metre: 0.01,
+        rotation_floor: 0.0005,
+    });
+    m.ground_truth = Some(GroundTruth {
+        source: "exact".to_owned(),
+        sigma_xy: 0.0,
+        sigma_phi: 0.0,
+    });
+    m.laser = Some(LaserSensor {
+        model: "SICK LMS-200".to_owned(),
+        x_rs: Location::new(0.2, 0.0, 0.0),
+        height: 0.4,
+        beams: 361,
+        first_angle: -std::f64::consts::FRAC_PI_2,
+        angle_increment: std::f64::consts::PI / 360.0,
+        min_range: 0.05,
+        max_range: 30.0,
+        range_sigma: 0.01,
+        angle_sigma: 0.0005,
+    });
+    m.cameras = vec![camera("left"), camera("central"), camera("right")];
+    m.landmark_sensor = Some(RangeBearingSensor {
+        model: "test".to_owned(),
+        x_rs: Location::identity(),
+        range_sigma: 0.05,
+        bearing_sigma: 0.02,
+    });
+    let mut ds = Dataset::new(m);
+    ds.map.vertical_edges = (0..10)
+        .map(|i| VerticalEdge {
+            id: i,
+            kind: [
+                EdgeKind::ConcaveCorner,
+                EdgeKind::ConvexCorner,
+                EdgeKind::DoorFrame,
+                EdgeKind::Landmark,
+            ][i as usize % 4],
+            position: [f64::from(i) * 0.731, -1.0 / (f64::from(i) + 3.0)],
+            covariance: [[1e-6, 2e-7], [2e-7, 1.5e-6]],
+            true_position: (i % 2 == 0).then_some([f64::from(i) * 0.73, 0.1]),
+            barcode: (i == 3).then_some(41),
+        })
+        .collect();
+    ds.map.walls = (0..4)
+        .map(|i| Wall {
+            id: i,
+            start: [0.0, f64::from(i)],
+            end: [5.0, f64::from(i) + 0.1],
+            covariance: [[1e-6, 0.0], [0.0, 1e-8]],
+        })
+        .collect();
+    for k in 0..steps {
+        let t = k as f64 * 0.5;
+        let x = Location::new(0.1 * t, 0.01 * t * t, 0.3 * t.sin());
+        ds.push_step(Step {
+            time: t,
+            nominal: (k % 3 != 0).then_some(x),
+            odometry: Location::new(x.x * 1.01, x.y, x.phi + 0.001),
+            truth: (k % 5 != 1).then_some(x),
+        });
+        ds.scans.push(ScanRecord {
+            step: k,
+            time: t + 0.01,
+            ranges: (0..361)
+                .map(|i| 1.0 + (i as f64 * 0.37 + t).sin().abs() * 7.3)
+                .collect(),
+            intensities: (k == 2).then(|| vec![1.0; 361]),
+        });
+        for cam in ["left", "central", "right"] {
+            ds.images.push(ImageRecord {
+                step: k,
+                camera: cam.to_owned(),
+                path: ImageRecord::conventional_path(cam, k),
+            });
+        }
+        if k % 2 == 0 {
+            ds.landmarks.push(RangeBearing {
+                step: k,
+                time: t,
+                landmark: 3,
+                barcode: Some(41),
+                range: 2.5,
+                bearing: -0.1,
+            });
+            ds.landmarks.push(RangeBearing {
+                step: k,
+                time: t + 0.001,
+                landmark: 5,
+                barcode: None,
+                range: 4.25,
+                bearing: 1.1,
+            });
+        }
+    }
+    ds.calibration = vec![
+        CalibrationImage {
+            camera: "central".to_owned(),
+            path: "calibration/central-0.png".to_owned(),
+            pattern: CalibrationPattern::SquareGrid {
+                rows: 7,
+                cols: 7,
+                square: 0.02,
+                pitch: 0.04,
+            },
+            x_rp: Pose3::identity(),
+            points: vec![[1.0, 0.1, 0.9], [1.0, 0.14, 0.9]],
+            laser_ranges: None,
+        },
+        CalibrationImage {
+            camera: "left".to_owned(),
+            path: "calibration/left-target.png".to_owned(),
+            pattern: CalibrationPattern::LaserCameraTarget {
+                width: 1.0,
+                height: 1.5,
+                stripe_width: 0.1,
+            },
+            x_rp: Pose3 {
+                rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+                translation: [2.0, 0.0, 0.0],
+            },
+            points: vec![],
+            laser_ranges: Some(vec![2.0; 361]),
+        },
+    ];
+    ds
+}
+
+/// Writes `ds` and empty placeholder image files.
+fn write_with_images(ds: &Dataset, dir: &Path) {
+    ds.write(dir).unwrap();
+    for p in ds
+        .images
+        .iter()
+        .map(|r| &r.path)
+        .chain(ds.calibration.iter().map(|c| &c.path))
+    {
+        write_file_atomic(&Dataset::resolve(dir, p), b"png").unwrap();
+    }
+}
+
+#[test]
+fn full_round_trip_is_exact() {
+    let ds = full_dataset(12);
+    ds.validate().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    write_with_images(&ds, dir.path());
+    let back = Dataset::load(dir.path()).unwrap();
+    assert_eq!(back, ds);
+    assert_eq!(back.landmarks_at(4).len(), 2);
+    assert_eq!(back.landmarks_at(5).len(), 0);
+    assert_eq!(back.images_at(7).len(), 3);
+    assert_eq!(back.image(7, "right"), Some("images/right/0007.png"));
+    assert_eq!(back.scan(11).unwrap().ranges.len(), 361);
+}
+
+#[test]
+fn writing_is_deterministic_and_rewrites_identically() {
+    let ds = full_dataset(5);
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    write_with_images(&ds, a.path());
+    Dataset::load(a.path()).unwrap().write(b.path()).unwrap();
+    for f in [
+        MANIFEST_FILE,
+        MAP_FILE,
+        TRAJECTORY_FILE,
+        LASER_FILE,
+        IMAGES_FILE,
+        CALIBRATION_FILE,
+        LANDMARKS_FILE,
+    ] {
+        assert_eq!(
+            fs::read(a.path().join(f)).unwrap(),
+            fs::read(b.path().join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // No temporary files are left behind.
+    let leftovers: Vec<_> = fs::read_dir(b.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn compressed_laser_round_trip() {
+    let ds = full_dataset(6);
+    let dir = tempfile::tempdir().unwrap();
+    ds.write_with(
+        dir.path(),
+        &WriteOptions {
+            compress_laser: true,
+        },
+    )
+    .unwrap();
+    for p in ds
+        .images
+        .iter()
+        .map(|r| &r.path)
+        .chain(ds.calibration.iter().map(|c| &c.path))
+    {
+        write_file_atomic(&Dataset::resolve(dir.path(), p), b"png").unwrap();
+    }
+    assert!(dir.path().join("laser.jsonl.gz").is_file());
+    assert!(!dir.path().join("laser.jsonl").exists());
+    assert_eq!(Dataset::load(dir.path()).unwrap(), ds);
+}
+
+fn written(steps: usize) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    write_with_images(&full_dataset(steps), dir.path());
+    dir
+}
+
+fn edit(dir: &Path, file: &str, f: impl FnOnce(String) -> String) {
+    let p = dir.join(file);
+    let s = fs::read_to_string(&p).unwrap();
+    fs::write(&p, f(s)).unwrap();
+}
+
+#[test]
+fn missing_files_are_named() {
+    for f in [
+        MANIFEST_FILE,
+        MAP_FILE,
+        TRAJECTORY_FILE,
+        LASER_FILE,
+        IMAGES_FILE,
+        LANDMARKS_FILE,
+    ] {
+        let dir = written(3);
+        fs::remove_file(dir.path().join(f)).unwrap();
+        match Dataset::load(dir.path()) {
+            Err(DatasetError::MissingFile { path }) => assert!(path.ends_with(f), "{path:?}"),
+            other => panic!("{f}: {other:?}"),
+        }
+    }
+    let dir = written(3);
+    fs::remove_file(dir.path().join("images/central/0002.png")).unwrap();
+    match Dataset::load(dir.path()) {
+        Err(DatasetError::MissingFile { path }) => {
+            assert!(path.ends_with("images/central/0002.png"));
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn unknown_version_is_refused() {
+    let dir = written(3);
+    edit(dir.path(), MANIFEST_FILE, |s| {
+        s.replace("\"version\": 1", "\"version\": 2")
+    });
+    let e = Dataset::load(dir.path()).unwrap_err();
+    assert!(matches!(e, DatasetError::UnknownVersion { .. }), "{e}");
+    assert!(e.to_string().contains("cps-dataset/2"), "{e}");
+}
+
+#[test]
+fn step_count_mismatches_are_found() {
+    let dir = written(4);
+    edit(dir.path(), MANIFEST_FILE, |s| {
+        s.replace("\"steps\": 4", "\"steps\": 5")
+    });
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::StepCount {
+            path,
+            expected: 5,
+            found: 4,
+        } => {
+            assert!(path.ends_with(TRAJECTORY_FILE));
+        }
+        e => panic!("{e}"),
+    }
+    let dir = written(4);
+    edit(dir.path(), LASER_FILE, |s| {
+        let mut lines: Vec<&str> = s.lines().collect();
+        lines.pop();
+        lines.join("\n") + "\n"
+    });
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::StepCount {
+            path,
+            expected: 4,
+            found: 3,
+        } => {
+            assert!(path.ends_with(LASER_FILE));
+        }
+        e => panic!("{e}"),
+    }
+}
+
+#[test]
+fn non_finite_numbers_are_located() {
+    let dir = written(4);
+    // Line 4 of trajectory.csv is step 2; its odometric x becomes NaN.
+    edit(dir.path(), TRAJECTORY_FILE, |s| {
+        let mut lines: Vec<String> = s.lines().map(str::to_owned).collect();
+        let mut f: Vec<String> = lines[3].split(',').map(str::to_owned).collect();
+        f[5] = "NaN".to_owned();
+        lines[3] = f.join(",");
+        lines.join("\n") + "\n"
+    });
+    let e = Dataset::load(dir.path()).unwrap_err();
+    match &e {
+        DatasetError::NonFinite { path, at, field } => {
+            assert!(path.ends_with(TRAJECTORY_FILE));
+            assert_eq!(at, "line 4");
+            assert_eq!(field, "odometry_x");
+        }
+        e => panic!("{e}"),
+    }
+    assert!(e.to_string().contains("trajectory.csv: line 4"), "{e}");
+
+    let dir = written(4);
+    edit(dir.path(), LANDMARKS_FILE, |s| s.replacen("2.5", "inf", 1));
+    assert!(matches!(
+        Dataset::load(dir.path()).unwrap_err(),
+        DatasetError::NonFinite { ref field, .. } if field == "range"
+    ));
+
+    // In memory, before writing: JSON cannot hold NaN, so writing refuses it.
+    let mut ds = full_dataset(3);
+    ds.scans[1].ranges[17] = f64::NAN;
+    let dir = tempfile::tempdir().unwrap();
+    match ds.write(dir.path()).unwrap_err() {
+        DatasetError::NonFinite { at, field, .. } => {
+            assert_eq!(at, "line 2");
+            assert_eq!(field, "ranges[17]");
+        }
+        e => panic!("{e}"),
+    }
+    assert!(!dir.path().join(MANIFEST_FILE).exists());
+}
+
+#[test]
+fn parse_errors_name_the_line() {
+    let dir = written(4);
+    edit(dir.path(), LASER_FILE, |s| {
+        let mut lines: Vec<String> = s.lines().map(str::to_owned).collect();
+        lines[2] = lines[2].replacen(',', ";", 1);
+        lines.join("\n") + "\n"
+    });
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::Parse { path, line, .. } => {
+            assert!(path.ends_with(LASER_FILE));
+            assert_eq!(line, 3);
+        }
+        e => panic!("{e}"),
+    }
+    let dir = written(4);
+    edit(dir.path(), MAP_FILE, |s| {
+        s.replacen("\"position\"", "\"posit\"", 1)
+    });
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::Parse { path, line, .. } => {
+            assert!(path.ends_with(MAP_FILE));
+            assert!(line > 1);
+        }
+        e => panic!("{e}"),
+    }
+    let dir = written(4);
+    edit(dir.path(), TRAJECTORY_FILE, |s| {
+        s.replacen("\n2,", "\n7,", 1)
+    });
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::Parse { line: 4, .. } => {}
+        e => panic!("{e}"),
+    }
+}
+
+#[test]
+fn inconsistent_content_is_invalid() {
+    let mut ds = full_dataset(3);
+    ds.images[1].camera = "rear".to_owned();
+    let e = ds.validate().unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("images.csv: line 3: unknown camera `rear`"),
+        "{e}"
+    );
+
+    let mut ds = full_dataset(3);
+    ds.landmarks[0].landmark = 99;
+    assert!(
+        ds.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("landmark 99")
+    );
+
+    let mut ds = full_dataset(3);
+    ds.map.vertical_edges[2].covariance = [[1e-6, 0.0], [0.0, -1e-6]];
+    assert!(
+        ds.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("vertical_edges[2]")
+    );
+
+    let mut ds = full_dataset(3);
+    ds.map.walls[1].end = ds.map.walls[1].start;
+    assert!(ds.validate().unwrap_err().to_string().contains("walls[1]"));
+
+    let mut ds = full_dataset(3);
+    ds.trajectory[2].time = -1.0;
+    assert!(ds.validate().unwrap_err().to_string().contains("line 4"));
+
+    let mut ds = full_dataset(3);
+    ds.scans[1].ranges.pop();
+    assert!(
+        ds.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("360 ranges")
+    );
+
+    let mut ds = full_dataset(3);
+    ds.images[0].path = "../outside.png".to_owned();
+    assert!(ds.validate().is_err());
+
+    let mut ds = full_dataset(3);
+    ds.manifest.laser = None;
+    assert!(ds.validate().unwrap_err().to_string().contains("no laser"));
+}
+
+#[test]
+fn map_entities_convert_to_spmodel() {
+    let ds = full_dataset(1);
+    let e = ds.map.vertical_edges[4].entity().unwrap();
+    assert!((e.loc.x - ds.map.vertical_edges[4].position[0]).abs() < 1e-15);
+    let s = ds.map.walls[2].segment().unwrap();
+    assert!((s.length() - ds.map.walls[2].length()).abs() < 1e-12);
+    let (a, b) = s.endpoints();
+    assert!((a.x - 0.0).abs() < 1e-12 && (b.x - 5.0).abs() < 1e-12);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// Any finite numbers survive the text formats bit for bit.
+    #[test]
+    fn text_formats_round_trip_any_finite_number(
+        xs in proptest::collection::vec(
+            (any::<f64>().prop_filter("finite", |v| v.is_finite()),
+             -1e6..1e6f64, -10.0..10.0f64, any::<bool>()), 1..20)
+    ) {
+        let steps: Vec<Step> = xs.iter().enumerate().map(|(k, &(a, b, c, t))| Step {
+            time: k as f64 + c.abs(),
+            nominal: t.then_some(Location::new(a, b, c)),
+            odometry: Location::new(b, a, c),
+            truth: (!t).then_some(Location::new(c, b, a)),
+        }).collect();
+        let p = Path::new("trajectory.csv");
+        let back = parse_trajectory(p, &format_trajectory(&steps)).unwrap();
+        prop_assert_eq!(&back, &steps);
+        let ms: Vec<RangeBearing> = xs.iter().enumerate().map(|(k, &(a, b, c, t))| RangeBearing {
+            step: k, time: b, landmark: k as u32, barcode: t.then_some(7), range: a, bearing: c,
+        }).collect();
+        let back = parse_landmarks(p, &format_landmarks(&ms)).unwrap();
+        prop_assert_eq!(back, ms);
+        let scans = vec![ScanRecord {
+            step: 0, time: 0.0, ranges: xs.iter().map(|x| x.0).collect(), intensities: None,
+        }];
+        let back = parse_scans(p, &format_scans(p, &scans).unwrap()).unwrap();
+        prop_assert_eq!(back, scans);
+    }
+}
