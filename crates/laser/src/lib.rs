@@ -1,1 +1,13 @@
-//! cps-laser (being written).
+#![doc = include_str!("../README.md")]
+
+mod error;
+pub mod scan;
+pub mod segmentation;
+
+pub use error::{LaserError, Result};
+pub use scan::{BeamAngles, NoiseModel, Scan, ScanPoint};
+pub use segmentation::{
+    FeatureKind, LineSegment, PointFeature, ScanFeatures, SegmentationOptions, Segmenter,
+    orient_segment_towards, reverse_segment, segment_scans,
+};
+pub mod synthetic;

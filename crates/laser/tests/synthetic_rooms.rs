@@ -1,0 +1,113 @@
+//! Synthetic rooms: detection, accuracy, corners and the honesty of the (ρ, α) covariance.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::*;
+use cps_laser::{SegmentationOptions, Segmenter};
+use cps_spmodel::Location;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn run_rooms(seed: u64, n: usize, spec: RoomSpec) -> Eval {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut seg = Segmenter::new(SegmentationOptions::default()).unwrap();
+    let tpl = sick_template();
+    let mut total = Eval::default();
+    for _ in 0..n {
+        let (w, h) = (rng.random_range(4.0..8.0), rng.random_range(3.0..6.0));
+        let robot = v(
+            rng.random_range(1.0..w - 1.0),
+            rng.random_range(1.0..h - 1.0),
+        );
+        let room = make_room(&mut rng, spec, &robot, w, h);
+        let x_wr = Location::new(robot.x, robot.y, rng.random_range(-3.1..3.1));
+        let (scan, ids) = noisy_scan(&mut rng, &room.world, &x_wr, &tpl, 3);
+        let f = seg.segment(&scan).unwrap();
+        total.add(&evaluate(&room, &x_wr, &ids, &f));
+    }
+    total
+}
+
+#[test]
+fn cluttered_rooms_detection_and_accuracy() {
+    let e = run_rooms(1, 300, RoomSpec::cluttered());
+    let (sr, sa) = e.std();
+    let ce_max = e.corner_errors.iter().cloned().fold(0.0, f64::max);
+    let ce_in = e.corner_errors.iter().filter(|&&d| d <= 0.02).count();
+    println!(
+        "rooms: true walls {} detected {:.4} | segments {} false {:.4} | leaves {}/{} | \
+         rho std {:.2} mm alpha std {:.3} deg | mean NEES {:.3} | corners {} within 2 cm {} max {:.3} m",
+        e.true_walls,
+        e.detection_rate(),
+        e.segments,
+        e.false_rate(),
+        e.leaves_detected,
+        e.leaves_true,
+        sr * 1e3,
+        sa.to_degrees(),
+        e.mean_nees(),
+        e.corner_errors.len(),
+        ce_in,
+        ce_max
+    );
+    assert!(
+        e.detection_rate() >= 0.95,
+        "detection {}",
+        e.detection_rate()
+    );
+    assert!(e.false_rate() <= 0.03, "false {}", e.false_rate());
+    assert!(sr <= 0.008, "rho std {sr}");
+    assert!(sa <= 0.25f64.to_radians(), "alpha std {sa}");
+    assert!(e.leaves_detected as f64 >= 0.9 * e.leaves_true as f64);
+    assert!(e.corner_errors.len() >= 200);
+    assert!(ce_in as f64 >= 0.98 * e.corner_errors.len() as f64);
+}
+
+/// The stated (ρ, α) covariance is honest: over 1200 seeded scans (181 beams at 1°, one
+/// long wall at a random distance and bearing, so that the test stays fast and isolates the
+/// fit), the mean NEES of the (ρ, α) errors lies inside the two-sided 95 % χ² band for 2 dof.
+/// (In the cluttered rooms above, the mean NEES is reported too; see docs/laser.md.)
+#[test]
+fn nees_of_rho_alpha_is_consistent() {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut seg = Segmenter::new(SegmentationOptions::default()).unwrap();
+    let tpl = cps_laser::Scan::uniform(
+        -std::f64::consts::FRAC_PI_2,
+        1f64.to_radians(),
+        vec![0.0; 181],
+    )
+    .with_range_limits(0.02, 30.0);
+    let mut nees = Vec::new();
+    let scans = 1200;
+    for _ in 0..scans {
+        let mut world = cps_laser::synthetic::World::default();
+        let d = rng.random_range(1.0..5.0);
+        world.add_wall(v(d, -30.0), v(d, 30.0));
+        let x_wr = Location::new(0.0, 0.0, rng.random_range(-0.8..0.8));
+        let (scan, _) = noisy_scan(&mut rng, &world, &x_wr, &tpl, 0);
+        let f = seg.segment(&scan).unwrap();
+        let (rho, alpha) = true_line(&world, 0, &x_wr);
+        for s in &f.segments {
+            let e = nalgebra::Vector2::new(
+                s.line.rho - rho,
+                cps_spmodel::normalize_angle(s.line.alpha - alpha),
+            );
+            nees.push((e.transpose() * s.line.cov.try_inverse().unwrap() * e)[(0, 0)]);
+        }
+    }
+    let n = nees.len() as f64;
+    let mean = nees.iter().sum::<f64>() / n;
+    let chi = ChiSquared::new(2.0 * n).unwrap();
+    let (lo, hi) = (chi.inverse_cdf(0.025) / n, chi.inverse_cdf(0.975) / n);
+    println!(
+        "NEES over {scans} scans, {} segments: mean {mean:.4}, 95% band [{lo:.4}, {hi:.4}]",
+        nees.len()
+    );
+    assert!(nees.len() >= 1000);
+    assert!(
+        mean >= lo && mean <= hi,
+        "mean NEES {mean} outside [{lo}, {hi}]"
+    );
+}
