@@ -7,6 +7,7 @@ mod io;
 mod landmarks;
 mod manifest;
 mod map;
+mod mrclam;
 mod scan;
 mod trajectory;
 
@@ -25,5 +26,6 @@ pub use manifest::{
     RangeBearingSensor, Source, SourceKind, Units,
 };
 pub use map::{EdgeKind, Map, VerticalEdge, Wall};
+pub use mrclam::{MrclamOptions, MrclamStats, import_mrclam};
 pub use scan::{ScanRecord, format_scans, parse_scans};
 pub use trajectory::{Step, TRAJECTORY_HEADER, format_trajectory, parse_trajectory};
