@@ -1,0 +1,98 @@
+//! JCBB against nearest neighbour and unique candidate on seeded SLAM scenes: how often
+//! each pairs every observation correctly, and JCBB's time (median, 95th percentile, worst)
+//! and node counts. Run with
+//! `cargo run --release -p cps-association --example jcbb_study [scenes]`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+#[path = "../benches/common/scene.rs"]
+mod scene;
+
+use std::time::Instant;
+
+use cps_association::{
+    ChiSquareGate, CompatibilityMatrix, JcbbOptions, UniqueCandidateOptions, jcbb,
+    nearest_neighbour, unique_candidate,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn main() {
+    let runs: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(200);
+    let gate = ChiSquareGate::default();
+    let opts = JcbbOptions::default();
+    println!(
+        "| scene | strategy | all pairings right | pairings right | time median / p95 / max (ms) | nodes median / max | budget hit |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (n_obs, n_feat, clutter, twins) in [
+        (20, 50, 0, 0.0),
+        (20, 50, 5, 0.0),
+        (30, 200, 0, 0.0),
+        (30, 200, 8, 0.0),
+        (20, 50, 5, 0.5),
+        (30, 200, 8, 0.5),
+    ] {
+        let mut rng = ChaCha8Rng::seed_from_u64(99 + n_obs as u64 + n_feat as u64 + clutter as u64);
+        let mut spec = scene::SceneSpec::new(n_obs, n_feat);
+        spec.num_clutter = clutter;
+        spec.twin_fraction = twins;
+        let name = format!(
+            "{n_obs}×{n_feat}{}{}",
+            if clutter > 0 {
+                format!(" +{clutter} clutter")
+            } else {
+                String::new()
+            },
+            if twins > 0.0 { " twins 50 %" } else { "" }
+        );
+        let (mut ok, mut right, mut times, mut nodes, mut hit) =
+            ([0usize; 3], [0usize; 3], Vec::new(), Vec::new(), 0);
+        let total = runs * (n_obs + clutter);
+        for _ in 0..runs {
+            let s = scene::generate(&spec, &mut rng);
+            let t0 = Instant::now();
+            let compat = CompatibilityMatrix::compute(&s.model, &s.p, &gate).unwrap();
+            let jc = jcbb(&compat, &s.p, &gate, &opts).unwrap();
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            nodes.push(jc.nodes as f64);
+            hit += usize::from(!jc.is_complete());
+            let nn = nearest_neighbour(&compat, &s.p, &gate).unwrap();
+            let uc =
+                unique_candidate(&compat, &s.p, &gate, UniqueCandidateOptions::default()).unwrap();
+            for (k, h) in [&jc.hypothesis, &nn, &uc].into_iter().enumerate() {
+                let (r, all) = scene::score(&h.pairing, &s.truth);
+                right[k] += r;
+                ok[k] += usize::from(all);
+            }
+        }
+        let (tm, t95, tmax) = (
+            percentile(&mut times, 0.5),
+            percentile(&mut times, 0.95),
+            percentile(&mut times, 1.0),
+        );
+        let (nm, nmax) = (percentile(&mut nodes, 0.5), percentile(&mut nodes, 1.0));
+        for (k, label) in ["JCBB", "nearest neighbour", "unique candidate (1 state)"]
+            .iter()
+            .enumerate()
+        {
+            let timing = if k == 0 {
+                format!("{tm:.3} / {t95:.3} / {tmax:.3} | {nm:.0} / {nmax:.0} | {hit}/{runs}")
+            } else {
+                "| |".to_string()
+            };
+            println!(
+                "| {name} | {label} | {:.1} % | {:.1} % | {timing} |",
+                100.0 * ok[k] as f64 / runs as f64,
+                100.0 * right[k] as f64 / total as f64
+            );
+        }
+    }
+}
