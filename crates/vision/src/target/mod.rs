@@ -19,9 +19,13 @@
 //! square grids with sub-pixel accuracy without pulling in OpenCV.
 
 mod chessboard;
+mod render;
+mod squares;
 mod subpix;
 
 pub use chessboard::{ChessboardOptions, detect_chessboard};
+pub use render::{RenderOptions, render_target};
+pub use squares::{SquareGridOptions, SquareGridTarget, detect_square_grid};
 pub use subpix::{GrayF32, SubPixOptions, refine_corner};
 
 use image::{GrayImage, ImageBuffer, Luma};
@@ -92,6 +96,32 @@ impl ChessboardTarget {
     }
 }
 
+/// A planar target's appearance, for renderers (tests, the simulator): the colour at a
+/// point (x, y) of the target frame (z = 0), `None` outside the board.
+pub trait PlanarTarget {
+    /// `Some(true)` where the board is dark, `Some(false)` where it is white, `None` off the
+    /// board.
+    fn is_dark(&self, x: f64, y: f64) -> Option<bool>;
+}
+
+impl PlanarTarget for ChessboardTarget {
+    /// The board has `(cols + 1) × (rows + 1)` squares around the inner corners, the square
+    /// between corners 0, 1, `cols`, `cols + 1` dark, and a white margin of half a square.
+    fn is_dark(&self, x: f64, y: f64) -> Option<bool> {
+        let s = self.square_size;
+        let (x0, y0) = (-1.5 * s, -1.5 * s);
+        let (x1, y1) = ((self.cols as f64 + 0.5) * s, (self.rows as f64 + 0.5) * s);
+        if !(x >= x0 && x < x1 && y >= y0 && y < y1) {
+            return None;
+        }
+        let (i, j) = ((x / s).floor() as i64, (y / s).floor() as i64);
+        if i < -1 || j < -1 || i > self.cols as i64 - 1 || j > self.rows as i64 - 1 {
+            return Some(false);
+        }
+        Some((i + j).rem_euclid(2) == 0)
+    }
+}
+
 /// Image points of a target's corners matched to its world points.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TargetDetection {
@@ -99,9 +129,10 @@ pub struct TargetDetection {
     pub image_points: Vec<Point2<f64>>,
     /// The matching world points in the target frame (z = 0).
     pub world_points: Vec<Point3<f64>>,
-    /// Corners per row of the ordering.
+    /// The target's grid width: inner corners per row for a chessboard, squares per row
+    /// for a square grid.
     pub cols: usize,
-    /// Rows of the ordering.
+    /// The target's grid height (inner-corner rows or square rows).
     pub rows: usize,
 }
 
