@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod carmen;
 mod error;
 pub mod scan;
 pub mod segmentation;

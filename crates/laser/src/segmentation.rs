@@ -135,6 +135,19 @@ impl Default for SegmentationOptions {
 }
 
 impl SegmentationOptions {
+    /// A preset that explains as much of a cluttered real scan as possible with short
+    /// segments (polyline coverage, e.g. for display or scan matching): `min_points` 3,
+    /// `min_length` 0.03 m, `breakpoint_lambda` 5°, the rest as [`Default`]. The default
+    /// options keep only walls worth mapping.
+    pub fn dense() -> Self {
+        Self {
+            min_points: 3,
+            min_length: 0.03,
+            breakpoint_lambda: 5f64.to_radians(),
+            ..Self::default()
+        }
+    }
+
     /// Checks every option against its documented range.
     ///
     /// # Errors
