@@ -76,6 +76,7 @@ pub(crate) fn fused_correction(
     boundaries: &[usize],
 ) {
     const TILE: usize = 32;
+    const ROWS: usize = 128;
     let n = p.nrows();
     let m = w.ncols();
     let ws = w.as_slice();
@@ -97,42 +98,16 @@ pub(crate) fn fused_correction(
             first_block += 1;
         }
         let tile_blocks = &blocks[first_block..];
-        // 1. Rank-m correction of rows j0..n of the tile's columns.
-        for c in j0..j1 {
-            let col = &mut ps[c * n + j0..(c + 1) * n];
-            let mut k = 0;
-            while k + 4 <= m {
-                let (a0, a1, a2, a3) = (
-                    ws[c + k * n],
-                    ws[c + (k + 1) * n],
-                    ws[c + (k + 2) * n],
-                    ws[c + (k + 3) * n],
-                );
-                let w0 = &ws[k * n + j0..(k + 1) * n];
-                let w1 = &ws[(k + 1) * n + j0..(k + 2) * n];
-                let w2 = &ws[(k + 2) * n + j0..(k + 3) * n];
-                let w3 = &ws[(k + 3) * n + j0..(k + 4) * n];
-                for ((((x, b0), b1), b2), b3) in col.iter_mut().zip(w0).zip(w1).zip(w2).zip(w3) {
-                    *x -= a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3;
-                }
-                k += 4;
+        // 1. Rank-m correction of rows j0..n of the tile's columns, in row chunks so that
+        //    the chunk of W is reused from L1 by every column of the tile.
+        let mut r0 = j0;
+        while r0 < n {
+            let r1 = (r0 + ROWS).min(n);
+            for c in j0..j1 {
+                let col = &mut ps[c * n + r0..c * n + r1];
+                rank_update_chunk(col, ws, n, m, c, r0, r1);
             }
-            while k + 2 <= m {
-                let (a0, a1) = (ws[c + k * n], ws[c + (k + 1) * n]);
-                let w0 = &ws[k * n + j0..(k + 1) * n];
-                let w1 = &ws[(k + 1) * n + j0..(k + 2) * n];
-                for ((x, b0), b1) in col.iter_mut().zip(w0).zip(w1) {
-                    *x -= a0 * b0 + a1 * b1;
-                }
-                k += 2;
-            }
-            if k < m {
-                let a0 = ws[c + k * n];
-                let w0 = &ws[k * n + j0..(k + 1) * n];
-                for (x, b0) in col.iter_mut().zip(w0) {
-                    *x -= a0 * b0;
-                }
-            }
+            r0 = r1;
         }
         // 2. Rows: P[rows_a, c] ← J_a P[rows_a, c] for the blocks at or below the tile.
         if !tile_blocks.is_empty() {
@@ -180,6 +155,53 @@ pub(crate) fn fused_correction(
             for c in j0..j1 {
                 ps[c + i * n] = ps[i + c * n];
             }
+        }
+    }
+}
+
+/// `col[i − r0] −= Σ_k W[i, k] W[c, k]` for rows `r0..r1` (W column-major, n rows, m columns),
+/// four columns of W at a time.
+#[inline]
+fn rank_update_chunk(
+    col: &mut [f64],
+    ws: &[f64],
+    n: usize,
+    m: usize,
+    c: usize,
+    r0: usize,
+    r1: usize,
+) {
+    let mut k = 0;
+    while k + 4 <= m {
+        let (a0, a1, a2, a3) = (
+            ws[c + k * n],
+            ws[c + (k + 1) * n],
+            ws[c + (k + 2) * n],
+            ws[c + (k + 3) * n],
+        );
+        let w0 = &ws[k * n + r0..k * n + r1];
+        let w1 = &ws[(k + 1) * n + r0..(k + 1) * n + r1];
+        let w2 = &ws[(k + 2) * n + r0..(k + 2) * n + r1];
+        let w3 = &ws[(k + 3) * n + r0..(k + 3) * n + r1];
+        for ((((x, b0), b1), b2), b3) in col.iter_mut().zip(w0).zip(w1).zip(w2).zip(w3) {
+            *x -= a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3;
+        }
+        k += 4;
+    }
+    while k + 2 <= m {
+        let (a0, a1) = (ws[c + k * n], ws[c + (k + 1) * n]);
+        let w0 = &ws[k * n + r0..k * n + r1];
+        let w1 = &ws[(k + 1) * n + r0..(k + 1) * n + r1];
+        for ((x, b0), b1) in col.iter_mut().zip(w0).zip(w1) {
+            *x -= a0 * b0 + a1 * b1;
+        }
+        k += 2;
+    }
+    if k < m {
+        let a0 = ws[c + k * n];
+        let w0 = &ws[k * n + r0..k * n + r1];
+        for (x, b0) in col.iter_mut().zip(w0) {
+            *x -= a0 * b0;
         }
     }
 }

@@ -165,6 +165,11 @@ pub fn nees3(map: &SpMap, x_true: &Location) -> f64 {
 
 /// Runs the SPmap on a seeded simulation with known data association.
 pub fn run(cfg: &SimConfig, seed: u64) -> Run {
+    run_with(cfg, seed, |_, _| {})
+}
+
+/// As [`run`], calling `hook(map, step)` after each step's update.
+pub fn run_with(cfg: &SimConfig, seed: u64, mut hook: impl FnMut(&SpMap, usize)) -> Run {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let world = World::random(cfg, &mut ChaCha8Rng::seed_from_u64(1000 + seed));
     let mut x_true = Location::identity();
@@ -207,6 +212,7 @@ pub fn run(cfg: &SimConfig, seed: u64) -> Run {
         if step > 0 {
             robot_nees.push(nees3(&map, &x_true));
         }
+        hook(&map, step);
     }
     let feature_nees = index
         .iter()
