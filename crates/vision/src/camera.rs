@@ -50,17 +50,17 @@ const MAX_DISTORT_ITERATIONS: usize = 100;
 /// optimisation (sx only from non-coplanar data).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SensorConstants {
-    /// Number of sensor elements in the camera's x direction [sel].
+    /// Number of sensor elements in the camera's x direction \[sel\].
     pub ncx: f64,
-    /// Number of pixels in a frame-grabber line (x direction) [pix].
+    /// Number of pixels in a frame-grabber line (x direction) \[pix\].
     pub nfx: f64,
-    /// x size of a sensor element [mm/sel].
+    /// x size of a sensor element \[mm/sel\].
     pub dx: f64,
-    /// y size of a sensor element [mm/sel].
+    /// y size of a sensor element \[mm/sel\].
     pub dy: f64,
-    /// Column of the image centre (principal point) [pix].
+    /// Column of the image centre (principal point) \[pix\].
     pub cx: f64,
-    /// Row of the image centre (principal point) [pix].
+    /// Row of the image centre (principal point) \[pix\].
     pub cy: f64,
     /// Horizontal scale factor (frame-grabber timing uncertainty), dimensionless, ≈ 1.
     pub sx: f64,
@@ -101,12 +101,12 @@ impl SensorConstants {
         }
     }
 
-    /// Effective x size of a frame-grabber pixel d'x = dx Ncx / Nfx [mm/pix].
+    /// Effective x size of a frame-grabber pixel d'x = dx Ncx / Nfx \[mm/pix\].
     pub fn dpx(&self) -> f64 {
         self.dx * self.ncx / self.nfx
     }
 
-    /// Effective y size of a pixel d'y = dy [mm/pix].
+    /// Effective y size of a pixel d'y = dy \[mm/pix\].
     pub fn dpy(&self) -> f64 {
         self.dy
     }
@@ -145,7 +145,7 @@ impl SensorConstants {
         Ok(())
     }
 
-    /// Image (frame-buffer) coordinates [pix] → distorted sensor coordinates [mm]:
+    /// Image (frame-buffer) coordinates \[pix\] → distorted sensor coordinates \[mm\]:
     /// Xd = d'x (Xf − Cx) / sx, Yd = d'y (Yf − Cy).
     pub fn pixel_to_sensor(&self, pixel: &Point2<f64>) -> Point2<f64> {
         Point2::new(
@@ -154,7 +154,7 @@ impl SensorConstants {
         )
     }
 
-    /// Sensor coordinates [mm] → image coordinates [pix]:
+    /// Sensor coordinates \[mm\] → image coordinates \[pix\]:
     /// Xf = sx X / d'x + Cx, Yf = Y / d'y + Cy.
     pub fn sensor_to_pixel(&self, sensor: &Point2<f64>) -> Point2<f64> {
         Point2::new(
@@ -171,7 +171,7 @@ impl Default for SensorConstants {
     }
 }
 
-/// Rotation from Willson's roll–pitch–yaw angles [rad]: R = Rz(rz)·Ry(ry)·Rx(rx)
+/// Rotation from Willson's roll–pitch–yaw angles \[rad\]: R = Rz(rz)·Ry(ry)·Rx(rx)
 /// (Willson's `apply_RPY_transform`).
 pub fn rotation_from_rpy(rx: f64, ry: f64, rz: f64) -> Matrix3<f64> {
     let (sa, ca) = rx.sin_cos();
@@ -190,7 +190,7 @@ pub fn rotation_from_rpy(rx: f64, ry: f64, rz: f64) -> Matrix3<f64> {
     )
 }
 
-/// Willson's angles (rx, ry, rz) [rad] of a rotation (his `solve_RPY_transform`):
+/// Willson's angles (rx, ry, rz) \[rad\] of a rotation (his `solve_RPY_transform`):
 /// rz = atan2(r4, r1), ry = atan2(−r7, r1 cos rz + r4 sin rz),
 /// rx = atan2(r3 sin rz − r6 cos rz, r5 cos rz − r2 sin rz). ry is in [−π/2, π/2].
 pub fn rpy_from_rotation(r: &Matrix3<f64>) -> [f64; 3] {
@@ -209,13 +209,13 @@ pub fn rpy_from_rotation(r: &Matrix3<f64>) -> [f64; 3] {
 pub struct Camera {
     /// Sensor and frame-grabber constants (with the image centre Cx, Cy and sx).
     pub sensor: SensorConstants,
-    /// Effective focal length [mm] (> 0).
+    /// Effective focal length \[mm\] (> 0).
     pub f: f64,
-    /// Radial distortion coefficient κ1 [1/mm²] (on the distorted sensor radius).
+    /// Radial distortion coefficient κ1 \[1/mm²\] (on the distorted sensor radius).
     pub kappa1: f64,
     /// Rotation world → camera (`p_c = R p_w + T`).
     pub r: Matrix3<f64>,
-    /// Translation world → camera [mm]: the world origin in the camera frame.
+    /// Translation world → camera \[mm\]: the world origin in the camera frame.
     pub t: Vector3<f64>,
 }
 
@@ -242,7 +242,7 @@ impl Camera {
         Ok(c)
     }
 
-    /// Builds a camera from Willson's angles (rx, ry, rz) [rad] (R = Rz·Ry·Rx).
+    /// Builds a camera from Willson's angles (rx, ry, rz) \[rad\] (R = Rz·Ry·Rx).
     ///
     /// # Errors
     /// As [`Camera::validate`].
@@ -267,7 +267,7 @@ impl Camera {
         )
     }
 
-    /// Willson's angles (Rx, Ry, Rz) [rad] of R.
+    /// Willson's angles (Rx, Ry, Rz) \[rad\] of R.
     pub fn rpy(&self) -> [f64; 3] {
         rpy_from_rotation(&self.r)
     }
@@ -315,7 +315,7 @@ impl Camera {
         Ok(())
     }
 
-    /// The principal point (Cx, Cy) [pix].
+    /// The principal point (Cx, Cy) \[pix\].
     pub fn principal_point(&self) -> Point2<f64> {
         Point2::new(self.sensor.cx, self.sensor.cy)
     }
@@ -328,23 +328,23 @@ impl Camera {
         )
     }
 
-    /// The camera's optical centre in the world frame, −Rᵀ T [mm].
+    /// The camera's optical centre in the world frame, −Rᵀ T \[mm\].
     pub fn center_in_world(&self) -> Point3<f64> {
         Point3::from(-(self.r.transpose() * self.t))
     }
 
-    /// World → camera coordinates: `p_c = R p_w + T` [mm].
+    /// World → camera coordinates: `p_c = R p_w + T` \[mm\].
     pub fn world_to_camera(&self, p_w: &Point3<f64>) -> Point3<f64> {
         Point3::from(self.r * p_w.coords + self.t)
     }
 
-    /// Camera → world coordinates: `p_w` = Rᵀ (`p_c` − T) [mm].
+    /// Camera → world coordinates: `p_w` = Rᵀ (`p_c` − T) \[mm\].
     pub fn camera_to_world(&self, p_c: &Point3<f64>) -> Point3<f64> {
         Point3::from(self.r.transpose() * (p_c.coords - self.t))
     }
 
     /// Camera coordinates → undistorted sensor coordinates `(Xu, Yu) = f (x_c, y_c) / z_c`
-    /// [mm] (Tsai 1987, §II-B step 2).
+    /// \[mm\] (Tsai 1987, §II-B step 2).
     ///
     /// # Errors
     /// [`VisionError::BehindCamera`] when `z_c` ≤ 0 (or NaN).
@@ -356,13 +356,13 @@ impl Camera {
     }
 
     /// Distorted → undistorted sensor coordinates, closed form:
-    /// (Xu, Yu) = (Xd, Yd)(1 + κ1 (Xd² + Yd²)) [mm] (Tsai 1987, §II-B step 3).
+    /// (Xu, Yu) = (Xd, Yd)(1 + κ1 (Xd² + Yd²)) \[mm\] (Tsai 1987, §II-B step 3).
     pub fn distorted_to_undistorted_sensor(&self, d: &Point2<f64>) -> Point2<f64> {
         let factor = 1.0 + self.kappa1 * d.coords.norm_squared();
         Point2::from(d.coords * factor)
     }
 
-    /// Undistorted → distorted sensor coordinates [mm], the inverse of
+    /// Undistorted → distorted sensor coordinates \[mm\], the inverse of
     /// [`Camera::distorted_to_undistorted_sensor`].
     ///
     /// Solves κ1 `r_d³` + `r_d` − `r_u` = 0 for the distorted radius by Newton's method started
@@ -406,12 +406,12 @@ impl Camera {
         Ok(Point2::from(u.coords * (rd / ru)))
     }
 
-    /// Image (distorted, pixels) → distorted sensor coordinates [mm].
+    /// Image (distorted, pixels) → distorted sensor coordinates \[mm\].
     pub fn pixel_to_distorted_sensor(&self, pixel: &Point2<f64>) -> Point2<f64> {
         self.sensor.pixel_to_sensor(pixel)
     }
 
-    /// Image (distorted, pixels) → undistorted sensor coordinates [mm], closed form.
+    /// Image (distorted, pixels) → undistorted sensor coordinates \[mm\], closed form.
     pub fn pixel_to_undistorted_sensor(&self, pixel: &Point2<f64>) -> Point2<f64> {
         self.distorted_to_undistorted_sensor(&self.sensor.pixel_to_sensor(pixel))
     }

@@ -25,16 +25,16 @@ pub enum VisionError {
     /// A point is not in front of the camera (`z_c ≤ 0` in the camera frame, mm).
     #[error("point at z_c = {zc} mm is not in front of the camera")]
     BehindCamera {
-        /// The point's depth in the camera frame [mm].
+        /// The point's depth in the camera frame \[mm\].
         zc: f64,
     },
     /// An undistorted sensor radius lies beyond the fold of a negative κ1: no distorted
     /// point maps onto it (radii in mm on the sensor).
     #[error("undistorted radius {ru} mm is beyond the distortion fold at {max} mm")]
     BeyondDistortionFold {
-        /// The undistorted radius [mm].
+        /// The undistorted radius \[mm\].
         ru: f64,
-        /// The largest undistorted radius the model reaches [mm].
+        /// The largest undistorted radius the model reaches \[mm\].
         max: f64,
     },
     /// A calibration point (world or image coordinate) is NaN or infinite.
@@ -72,7 +72,7 @@ pub enum VisionError {
         view: usize,
         /// Index of the point.
         index: usize,
-        /// Its `z_w` [mm].
+        /// Its `z_w` \[mm\].
         z: f64,
     },
     /// The calibration data do not determine the camera (Ty ≈ 0, plane seen head-on,

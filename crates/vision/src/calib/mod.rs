@@ -1,1 +1,617 @@
-//! Tsai calibration: coplanar, non-coplanar, full optimisation, multi-view.
+//! Tsai calibration (Tsai 1987) from world–image point correspondences: coplanar and
+//! non-coplanar, basic and with full optimisation, and a multi-view variant for a planar
+//! target seen in several images (the chessboard case).
+//!
+//! # The method, step by step (Tsai 1987; CPS paper §4, camera calibration)
+//!
+//! Inputs: the sensor constants (Ncx, Nfx, dx, dy, and the starting Cx, Cy, sx), world
+//! points `p_w` \[mm\] and their image points (Xf, Yf) \[pix\].
+//!
+//! 1. **Distorted sensor coordinates** (§II-B step 4 inverted):
+//!    Xd = d'x (Xf − Cx)/sx, Yd = d'y (Yf − Cy).
+//! 2. **Radial alignment constraint** (§III-B/C stage 1 step i): (Xd, Yd) is parallel to
+//!    (`x_c`, `y_c`) whatever f and κ1 are, so Xd `y_c` = Yd `x_c` is linear in
+//!    U = (r1, r2, Tx, r4, r5)/Ty (coplanar, `z_w` = 0) or
+//!    U = (sx r1, sx r2, sx r3, sx Tx, r4, r5, r6)/Ty (non-coplanar). Solved by linear
+//!    least squares (SVD of the column-scaled system; rank deficiency is reported).
+//! 3. **Ty, its sign, R, sx** (steps ii–iii): |Ty| from the unit-norm rows of R, its sign
+//!    from the point farthest from the image centre, R's third row from the first two;
+//!    sx = ‖(U1, U2, U3)‖ |Ty| for non-coplanar data.
+//! 4. **Linear f and Tz** (stage 2 step i), ignoring distortion:
+//!    `[y_c' −Yd] (f, Tz)ᵀ = w_c Yd`. A negative f selects the other rotation solution.
+//! 5. **Nonlinear f, Tz, κ1** (stage 2 step ii): Levenberg–Marquardt on the undistorted
+//!    sensor-plane error, as Willson's `ccal`/`nccal` ([`calibrate_coplanar`],
+//!    [`calibrate_noncoplanar`]) — same residuals, same MINPACK algorithm and settings
+//!    ([`WillsonLmSettings`]), hence the same results to the printed digit.
+//! 6. **Full optimisation** ([`calibrate_coplanar_full`], [`calibrate_noncoplanar_full`]):
+//!    all of R, T, f, κ1, Cx, Cy (and sx for non-coplanar data) refined together on the
+//!    *distorted image-plane error in pixels* — the maximum-likelihood criterion for pixel
+//!    noise — with an analytic Jacobian and tight tolerances. Willson's `*_fo` programs
+//!    minimise the undistorted sensor-plane distance through `lmdif` with ftol = 1e-5 and
+//!    a residual (a distance, not its components) whose Jacobian vanishes at a perfect
+//!    fit; on noise-free data they stop early (f = 269.164 instead of 270 for the
+//!    coplanar set), while this implementation reaches the true parameters.
+//! 7. **Multi-view** ([`calibrate_planar_views`]): steps 1–5 per view (coplanar), then one
+//!    joint refinement of the shared intrinsics and every view's extrinsics.
+//!
+//! The [`ErrorReport`] gives Willson's statistics (distorted/undistorted image-plane
+//! error, object-space error, Weng's normalised calibration error) and the per-point
+//! errors; [`ParameterUncertainty`] the standard deviation of every estimated parameter
+//! from the Jacobian at the optimum.
+//!
+//! Minimum point counts (Willson's FAQ): 5 coplanar, 7 non-coplanar, 11 for the full
+//! optimisation. Degenerate data (Ty ≈ 0, a plane parallel to the image plane, collinear
+//! points, coplanar data given to the non-coplanar method) give
+//! [`VisionError::DegenerateCalibration`], never NaN.
+//!
+//! ```
+//! use cps_vision::calib::{calibrate_noncoplanar_full, CalibrationPoints, FullOptions};
+//! use cps_vision::camera::{Camera, SensorConstants};
+//! use nalgebra::{Point3, Vector3};
+//!
+//! let mut sensor = SensorConstants::photometrics_star_i();
+//! sensor.cx = 262.0; // the true centre; the calibration starts from 258, 204
+//! sensor.cy = 212.0;
+//! let truth = Camera::from_rpy(sensor, 70.0, -6e-4,
+//!     [30f64.to_radians(), 1f64.to_radians(), 2f64.to_radians()],
+//!     Vector3::new(-100.0, -85.0, 2000.0)).unwrap();
+//! let world: Vec<_> = (0..300)
+//!     .map(|i| Point3::new(10.0 + 20.0 * ((i / 10) % 10) as f64,
+//!                          10.0 + 20.0 * (i % 10) as f64, 20.0 * (i / 100) as f64))
+//!     .collect();
+//! let image = world.iter().map(|p| truth.project(p).unwrap()).collect();
+//! let points = CalibrationPoints::new(world, image).unwrap();
+//! let cal = calibrate_noncoplanar_full(&SensorConstants::photometrics_star_i(), &points,
+//!     &FullOptions::default()).unwrap();
+//! assert!((cal.camera.f - 70.0).abs() < 1e-6);
+//! assert!(cal.report.distorted.rms < 1e-6);
+//! ```
+
+mod basic;
+mod full;
+mod linear;
+mod report;
+mod willson;
+
+pub use report::{ErrorReport, ErrorStats, ParameterUncertainty, PointError, error_report};
+pub use willson::{
+    format_willson_camera, parse_willson_camera, parse_willson_points, read_willson_camera,
+    read_willson_points,
+};
+
+use nalgebra::{Point2, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Camera, SensorConstants, rotation_from_rpy, rpy_from_rotation};
+use crate::{Result, VisionError};
+
+/// World–image correspondences of one view: world points \[mm\] and their image points
+/// \[pix\], in the same order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationPoints {
+    /// World (target) coordinates \[mm\].
+    pub world: Vec<Point3<f64>>,
+    /// Image coordinates (Xf column, Yf row) \[pix\].
+    pub image: Vec<Point2<f64>>,
+}
+
+impl CalibrationPoints {
+    /// Builds and validates a view (as [`CalibrationPoints::validate`] for view 0).
+    ///
+    /// # Errors
+    /// [`VisionError::PointCountMismatch`], [`VisionError::NonFinitePoint`].
+    pub fn new(world: Vec<Point3<f64>>, image: Vec<Point2<f64>>) -> Result<Self> {
+        let p = Self { world, image };
+        p.validate(0)?;
+        Ok(p)
+    }
+
+    /// Number of correspondences.
+    pub fn len(&self) -> usize {
+        self.world.len()
+    }
+
+    /// True when there are no correspondences.
+    pub fn is_empty(&self) -> bool {
+        self.world.is_empty()
+    }
+
+    /// True when every world point has z = 0 exactly (Tsai's coplanar case).
+    pub fn is_coplanar(&self) -> bool {
+        self.world.iter().all(|p| p.z == 0.0)
+    }
+
+    /// Checks lengths and finiteness; `view` is the index reported in errors.
+    ///
+    /// # Errors
+    /// [`VisionError::PointCountMismatch`], [`VisionError::NonFinitePoint`].
+    pub fn validate(&self, view: usize) -> Result<()> {
+        if self.world.len() != self.image.len() {
+            return Err(VisionError::PointCountMismatch {
+                view,
+                world: self.world.len(),
+                image: self.image.len(),
+            });
+        }
+        for (index, (w, i)) in self.world.iter().zip(&self.image).enumerate() {
+            if !(w.iter().all(|v| v.is_finite()) && i.iter().all(|v| v.is_finite())) {
+                return Err(VisionError::NonFinitePoint { view, index });
+            }
+        }
+        Ok(())
+    }
+
+    fn check_count(&self, method: &'static str, needed: usize) -> Result<()> {
+        if self.len() < needed {
+            return Err(VisionError::TooFewPoints {
+                method,
+                needed,
+                got: self.len(),
+            });
+        }
+        Ok(())
+    }
+
+    fn check_coplanar(&self, view: usize) -> Result<()> {
+        if let Some((index, p)) = self.world.iter().enumerate().find(|(_, p)| p.z != 0.0) {
+            return Err(VisionError::NotCoplanar {
+                view,
+                index,
+                z: p.z,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// MINPACK settings of the basic (f, Tz, κ1) refinement; the defaults are Willson's
+/// (`cal_main.h` of v3.0b3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WillsonLmSettings {
+    /// Relative reduction of the sum of squares below which the solver stops (1e-5).
+    pub ftol: f64,
+    /// Relative change of the parameters below which it stops (1e-7).
+    pub xtol: f64,
+    /// Orthogonality of residuals and Jacobian columns below which it stops (0).
+    pub gtol: f64,
+    /// Forward-difference step parameter: h = √max(epsfcn, ε) |x| (1e-16, hence √ε).
+    pub epsfcn: f64,
+    /// Initial step bound factor (100).
+    pub factor: f64,
+    /// Residual evaluations allowed, per parameter + 1 (1000).
+    pub patience: usize,
+}
+
+impl Default for WillsonLmSettings {
+    fn default() -> Self {
+        Self {
+            ftol: 1e-5,
+            xtol: 1e-7,
+            gtol: 0.0,
+            epsfcn: 1e-16,
+            factor: 100.0,
+            patience: 1000,
+        }
+    }
+}
+
+/// Options of the full optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FullOptions {
+    /// Estimate the image centre Cx, Cy (default true).
+    pub fit_center: bool,
+    /// Estimate sx — non-coplanar data only; planar multi-view data may estimate it too
+    /// (default true; ignored for single-view coplanar data, where it is not observable).
+    pub fit_sx: bool,
+    /// Relative reduction of the sum of squares below which the solver stops (1e-15).
+    pub ftol: f64,
+    /// Relative parameter change below which it stops (1e-15).
+    pub xtol: f64,
+    /// Orthogonality tolerance (1e-15).
+    pub gtol: f64,
+    /// Residual evaluations allowed, per parameter + 1 (200).
+    pub patience: usize,
+    /// Settings of the basic stage that starts the full optimisation.
+    pub basic: WillsonLmSettings,
+}
+
+impl Default for FullOptions {
+    fn default() -> Self {
+        Self {
+            fit_center: true,
+            fit_sx: true,
+            ftol: 1e-15,
+            xtol: 1e-15,
+            gtol: 1e-15,
+            patience: 200,
+            basic: WillsonLmSettings::default(),
+        }
+    }
+}
+
+/// Which calibration was run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Method {
+    /// Basic coplanar (Willson's `ccal`): f, Tz, κ1 refined; Cx, Cy, sx fixed.
+    Coplanar,
+    /// Basic non-coplanar (`nccal`): sx from the linear stage; f, Tz, κ1 refined.
+    NonCoplanar,
+    /// Coplanar with full optimisation (all but sx).
+    CoplanarFull,
+    /// Non-coplanar with full optimisation (all parameters).
+    NonCoplanarFull,
+    /// Planar target in several views, joint refinement.
+    MultiView,
+}
+
+/// A single-view calibration result.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Calibration {
+    /// The calibrated camera (its sensor constants carry the final Cx, Cy, sx).
+    pub camera: Camera,
+    /// The method used.
+    pub method: Method,
+    /// Error statistics on the calibration points.
+    pub report: ErrorReport,
+    /// Standard deviations of the estimated parameters (`None` when the Jacobian at the
+    /// optimum is singular or there are no redundant points).
+    pub uncertainty: Option<ParameterUncertainty>,
+    /// Residual evaluations of the last nonlinear stage.
+    pub evaluations: usize,
+    /// Termination of the last nonlinear stage, as the solver reported it.
+    pub termination: String,
+}
+
+/// Minimum points of the basic coplanar method.
+pub const MIN_POINTS_COPLANAR: usize = 5;
+/// Minimum points of the basic non-coplanar method.
+pub const MIN_POINTS_NONCOPLANAR: usize = 7;
+/// Minimum points of the full optimisation.
+pub const MIN_POINTS_FULL: usize = 11;
+
+fn basic_camera(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    coplanar: bool,
+    settings: &WillsonLmSettings,
+) -> Result<(Camera, usize, String)> {
+    let lin = if coplanar {
+        linear::coplanar(sensor, &points.world, &points.image)?
+    } else {
+        linear::noncoplanar(sensor, &points.world, &points.image)?
+    };
+    let (x, evaluations, termination) = basic::refine_f_tz_kappa(&lin, &points.world, settings);
+    let mut s = *sensor;
+    s.sx = lin.sx;
+    // Willson reports the angles of R; the camera holds the rotation they define (for
+    // non-coplanar data that is R itself, for coplanar data R's nearest RPY rotation).
+    let rpy = rpy_from_rotation(&lin.r);
+    let camera = Camera {
+        sensor: s,
+        f: x[0],
+        kappa1: x[2],
+        r: rotation_from_rpy(rpy[0], rpy[1], rpy[2]),
+        t: Vector3::new(lin.tx, lin.ty, x[1]),
+    };
+    if camera.validate().is_err() || camera.t.z <= 0.0 {
+        return Err(VisionError::NoConvergence {
+            stage: "f, Tz, kappa1 refinement",
+            reason: termination,
+            best: Box::new(camera),
+        });
+    }
+    Ok((camera, evaluations, termination))
+}
+
+/// Basic coplanar Tsai calibration, as Willson's `ccal`: all world points on `z_w` = 0;
+/// Cx, Cy, sx fixed at the sensor's values.
+///
+/// # Errors
+/// [`VisionError::TooFewPoints`] (< 5), [`VisionError::NotCoplanar`], invalid data
+/// ([`VisionError::NonFinitePoint`], …), [`VisionError::DegenerateCalibration`],
+/// [`VisionError::NoConvergence`].
+pub fn calibrate_coplanar(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+) -> Result<Calibration> {
+    calibrate_coplanar_with(sensor, points, &WillsonLmSettings::default())
+}
+
+/// [`calibrate_coplanar`] with explicit solver settings.
+///
+/// # Errors
+/// As [`calibrate_coplanar`].
+pub fn calibrate_coplanar_with(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    settings: &WillsonLmSettings,
+) -> Result<Calibration> {
+    sensor.validate()?;
+    points.validate(0)?;
+    points.check_count("coplanar Tsai calibration", MIN_POINTS_COPLANAR)?;
+    points.check_coplanar(0)?;
+    let (camera, evaluations, termination) = basic_camera(sensor, points, true, settings)?;
+    finish_basic(camera, points, Method::Coplanar, evaluations, termination)
+}
+
+/// Basic non-coplanar Tsai calibration, as Willson's `nccal`: sx from the linear stage,
+/// Cx, Cy fixed.
+///
+/// # Errors
+/// [`VisionError::TooFewPoints`] (< 7), invalid data,
+/// [`VisionError::DegenerateCalibration`] (coplanar or collinear points, Ty ≈ 0, …),
+/// [`VisionError::NoConvergence`].
+pub fn calibrate_noncoplanar(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+) -> Result<Calibration> {
+    calibrate_noncoplanar_with(sensor, points, &WillsonLmSettings::default())
+}
+
+/// [`calibrate_noncoplanar`] with explicit solver settings.
+///
+/// # Errors
+/// As [`calibrate_noncoplanar`].
+pub fn calibrate_noncoplanar_with(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    settings: &WillsonLmSettings,
+) -> Result<Calibration> {
+    sensor.validate()?;
+    points.validate(0)?;
+    points.check_count("non-coplanar Tsai calibration", MIN_POINTS_NONCOPLANAR)?;
+    let (camera, evaluations, termination) = basic_camera(sensor, points, false, settings)?;
+    finish_basic(
+        camera,
+        points,
+        Method::NonCoplanar,
+        evaluations,
+        termination,
+    )
+}
+
+fn finish_basic(
+    camera: Camera,
+    points: &CalibrationPoints,
+    method: Method,
+    evaluations: usize,
+    termination: String,
+) -> Result<Calibration> {
+    let report = error_report(&camera, points)?;
+    let uncertainty = report::basic_uncertainty(&camera, points);
+    Ok(Calibration {
+        camera,
+        method,
+        report,
+        uncertainty,
+        evaluations,
+        termination,
+    })
+}
+
+fn full_single(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    coplanar: bool,
+    options: &FullOptions,
+) -> Result<Calibration> {
+    sensor.validate()?;
+    points.validate(0)?;
+    points.check_count("full-optimisation Tsai calibration", MIN_POINTS_FULL)?;
+    if coplanar {
+        points.check_coplanar(0)?;
+    }
+    let (start, _, _) = basic_camera(sensor, points, coplanar, &options.basic)?;
+    let free = full::Free {
+        center: options.fit_center,
+        sx: options.fit_sx && !coplanar,
+    };
+    let views = std::slice::from_ref(points);
+    let refined = full::refine(&[start], views, free, options, "full optimisation")?;
+    let camera = refined.cameras[0].clone();
+    let report = error_report(&camera, points)?;
+    let uncertainty = refined
+        .covariance
+        .as_ref()
+        .map(|c| ParameterUncertainty::from_bundle(c, &refined.cameras, refined.free));
+    Ok(Calibration {
+        camera,
+        method: if coplanar {
+            Method::CoplanarFull
+        } else {
+            Method::NonCoplanarFull
+        },
+        report,
+        uncertainty,
+        evaluations: refined.evaluations,
+        termination: refined.termination,
+    })
+}
+
+/// Coplanar calibration with full optimisation of R, T, f, κ1, Cx, Cy (sx stays fixed:
+/// it is not observable from one plane), started from [`calibrate_coplanar`].
+///
+/// # Errors
+/// As [`calibrate_coplanar`], with at least 11 points.
+pub fn calibrate_coplanar_full(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    options: &FullOptions,
+) -> Result<Calibration> {
+    full_single(sensor, points, true, options)
+}
+
+/// Non-coplanar calibration with full optimisation of every parameter (R, T, f, κ1,
+/// Cx, Cy, sx), started from [`calibrate_noncoplanar`].
+///
+/// # Errors
+/// As [`calibrate_noncoplanar`], with at least 11 points.
+pub fn calibrate_noncoplanar_full(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    options: &FullOptions,
+) -> Result<Calibration> {
+    full_single(sensor, points, false, options)
+}
+
+/// Runs the given single-view method with default options.
+///
+/// # Errors
+/// As the method's function; [`Method::MultiView`] gives
+/// [`VisionError::InvalidParameter`] (use [`calibrate_planar_views`]).
+pub fn calibrate(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    method: Method,
+) -> Result<Calibration> {
+    match method {
+        Method::Coplanar => calibrate_coplanar(sensor, points),
+        Method::NonCoplanar => calibrate_noncoplanar(sensor, points),
+        Method::CoplanarFull => calibrate_coplanar_full(sensor, points, &FullOptions::default()),
+        Method::NonCoplanarFull => {
+            calibrate_noncoplanar_full(sensor, points, &FullOptions::default())
+        }
+        Method::MultiView => Err(VisionError::InvalidParameter {
+            name: "method (use calibrate_planar_views)",
+            value: f64::NAN,
+        }),
+    }
+}
+
+/// Options of the multi-view planar calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MultiViewOptions {
+    /// Solver options of the joint refinement; `fit_center` and `fit_sx` choose the
+    /// free intrinsics (default: centre free, sx fixed at the sensor's value).
+    pub full: FullOptions,
+    /// A view is flagged as an outlier when its RMS reprojection error exceeds this
+    /// factor times the median of the views' RMS errors (default 3; ≥ 1).
+    pub outlier_factor: f64,
+}
+
+impl Default for MultiViewOptions {
+    fn default() -> Self {
+        Self {
+            full: FullOptions {
+                fit_sx: false,
+                ..FullOptions::default()
+            },
+            outlier_factor: 3.0,
+        }
+    }
+}
+
+/// The result of a multi-view calibration.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MultiViewCalibration {
+    /// One camera per view: the shared intrinsics with that view's R, T (target → camera).
+    pub cameras: Vec<Camera>,
+    /// The error report of each view.
+    pub reports: Vec<ErrorReport>,
+    /// RMS of the distorted image-plane error over all points \[pix\].
+    pub rms_px: f64,
+    /// Views whose RMS error exceeds `outlier_factor` × the median view RMS.
+    pub outlier_views: Vec<usize>,
+    /// Standard deviations of the shared intrinsics and of every view's extrinsics.
+    pub uncertainty: Option<ParameterUncertainty>,
+    /// Residual evaluations of the joint refinement.
+    pub evaluations: usize,
+    /// Termination of the joint refinement.
+    pub termination: String,
+}
+
+/// Multi-view calibration of one camera from a planar target (`z_w` = 0 in the target
+/// frame) seen in several images: basic coplanar Tsai per view (Cx, Cy, sx at the
+/// sensor's values), then joint Levenberg–Marquardt refinement of the shared f, κ1,
+/// (Cx, Cy), (sx) and each view's R, T on the distorted pixel error.
+///
+/// `views[v]` holds the target points of image v (mm, z = 0) and their image positions
+/// (pixels). The start of the shared f is the median of the per-view estimates.
+///
+/// # Errors
+/// [`VisionError::TooFewPoints`] (no view, or a view with < 5 points),
+/// [`VisionError::NotCoplanar`], invalid data, [`VisionError::DegenerateCalibration`]
+/// when a view is degenerate for Tsai's method (seen head-on, collinear points, …),
+/// [`VisionError::NoConvergence`].
+pub fn calibrate_planar_views(
+    sensor: &SensorConstants,
+    views: &[CalibrationPoints],
+    options: &MultiViewOptions,
+) -> Result<MultiViewCalibration> {
+    sensor.validate()?;
+    if views.is_empty() {
+        return Err(VisionError::TooFewPoints {
+            method: "multi-view calibration (views)",
+            needed: 1,
+            got: 0,
+        });
+    }
+    let mut starts = Vec::with_capacity(views.len());
+    for (v, view) in views.iter().enumerate() {
+        view.validate(v)?;
+        view.check_count("multi-view calibration (per view)", MIN_POINTS_COPLANAR)?;
+        view.check_coplanar(v)?;
+        let (cam, _, _) =
+            basic_camera(sensor, view, true, &options.full.basic).map_err(|e| match e {
+                VisionError::DegenerateCalibration { reason } => {
+                    VisionError::DegenerateCalibration {
+                        reason: format!("view {v}: {reason}"),
+                    }
+                }
+                other => other,
+            })?;
+        starts.push(cam);
+    }
+    // shared start: the median f (robust to a badly conditioned view), κ1 = 0; each
+    // view's Tz rescaled with its own f so that the image scale is kept
+    let mut fs: Vec<f64> = starts.iter().map(|c| c.f).collect();
+    fs.sort_by(f64::total_cmp);
+    let f0 = fs[fs.len() / 2];
+    for c in &mut starts {
+        c.t.z *= f0 / c.f;
+        c.f = f0;
+        c.kappa1 = 0.0;
+    }
+    let free = full::Free {
+        center: options.full.fit_center,
+        sx: options.full.fit_sx,
+    };
+    let total: usize = views.iter().map(CalibrationPoints::len).sum();
+    let n_params = free.n_intrinsics() + 6 * views.len();
+    if 2 * total <= n_params {
+        return Err(VisionError::TooFewPoints {
+            method: "multi-view calibration (all views)",
+            needed: n_params / 2 + 1,
+            got: total,
+        });
+    }
+    let refined = full::refine(&starts, views, free, &options.full, "multi-view refinement")?;
+    let mut reports = Vec::with_capacity(views.len());
+    for (cam, view) in refined.cameras.iter().zip(views) {
+        reports.push(error_report(cam, view)?);
+    }
+    let sse: f64 = reports.iter().map(|r| r.distorted.sse).sum();
+    let rms_px = (sse / total as f64).sqrt();
+    let mut view_rms: Vec<f64> = reports.iter().map(|r| r.distorted.rms).collect();
+    view_rms.sort_by(f64::total_cmp);
+    let median = view_rms[view_rms.len() / 2];
+    let outlier_views = reports
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.distorted.rms > options.outlier_factor * median)
+        .map(|(i, _)| i)
+        .collect();
+    let uncertainty = refined
+        .covariance
+        .as_ref()
+        .map(|c| ParameterUncertainty::from_bundle(c, &refined.cameras, refined.free));
+    Ok(MultiViewCalibration {
+        cameras: refined.cameras,
+        reports,
+        rms_px,
+        outlier_views,
+        uncertainty,
+        evaluations: refined.evaluations,
+        termination: refined.termination,
+    })
+}

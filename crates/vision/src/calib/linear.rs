@@ -1,0 +1,350 @@
+//! Tsai's closed-form stages: the radial alignment constraint (RAC) solved as a linear
+//! least-squares problem, Ty and its sign, R, sx (non-coplanar), then the linear estimate
+//! of f and Tz that ignores distortion (Tsai 1987, §III-B/§III-C, stages 1 and 2, steps
+//! i–iii). The arithmetic follows Willson's v3.0b3 `cal_main.c` step by step so that the
+//! basic methods agree with his to the last printed digit (see `docs/calibration.md`).
+
+use nalgebra::{DMatrix, DVector, Matrix3, Point2, Point3};
+
+use crate::camera::{SensorConstants, rotation_from_rpy, rpy_from_rotation};
+use crate::{Result, VisionError};
+
+/// Condition-number limit of the column-scaled linear systems: above it the system is
+/// reported as degenerate (collinear points, coplanar data in the non-coplanar method,
+/// a plane seen head-on, …).
+const MAX_CONDITION: f64 = 1e12;
+
+/// The result of the linear stages: everything but the refinement of f, Tz, κ1.
+#[derive(Debug, Clone)]
+pub(crate) struct LinearEstimate {
+    /// Rotation as Willson keeps it after the linear stage (coplanar: rows 1, 2 from the
+    /// RAC, not exactly orthogonal; non-coplanar: rebuilt from its RPY angles).
+    pub r: Matrix3<f64>,
+    /// Tx, Ty \[mm\].
+    pub tx: f64,
+    /// Ty \[mm\].
+    pub ty: f64,
+    /// Linear estimate of f \[mm\].
+    pub f: f64,
+    /// Linear estimate of Tz \[mm\].
+    pub tz: f64,
+    /// sx (estimated for non-coplanar data, the sensor's value otherwise).
+    pub sx: f64,
+    /// Distorted sensor coordinates of the points with the final sx \[mm\].
+    pub xd: Vec<f64>,
+    /// Same, y \[mm\].
+    pub yd: Vec<f64>,
+}
+
+/// Least squares `M a = b` by SVD of the column-scaled `M`, with a conditioning check.
+fn solve_ls(m: DMatrix<f64>, b: DVector<f64>, what: &str) -> Result<DVector<f64>> {
+    let ncols = m.ncols();
+    let mut scaled = m;
+    let mut scale = vec![1.0; ncols];
+    for (j, s) in scale.iter_mut().enumerate() {
+        let n = scaled.column(j).norm();
+        if !(n.is_finite() && n > 0.0) {
+            return Err(VisionError::DegenerateCalibration {
+                reason: format!("{what}: column {j} of the linear system is zero"),
+            });
+        }
+        *s = n;
+        scaled.column_mut(j).scale_mut(1.0 / n);
+    }
+    let svd = scaled.svd(true, true);
+    let smax = svd.singular_values.max();
+    let smin = svd.singular_values.min();
+    if smin.is_nan() || smin <= 0.0 || smax / smin > MAX_CONDITION {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!(
+                "{what}: the linear system is rank deficient (condition {:.3e})",
+                smax / smin
+            ),
+        });
+    }
+    let a = svd
+        .solve(&b, 0.0)
+        .map_err(|e| VisionError::DegenerateCalibration {
+            reason: format!("{what}: {e}"),
+        })?;
+    Ok(DVector::from_iterator(
+        ncols,
+        a.iter().zip(&scale).map(|(v, s)| v / s),
+    ))
+}
+
+fn distorted_sensor(
+    sensor: &SensorConstants,
+    sx: f64,
+    image: &[Point2<f64>],
+) -> (Vec<f64>, Vec<f64>) {
+    let dpx = sensor.dpx();
+    let dpy = sensor.dpy();
+    image
+        .iter()
+        .map(|p| (dpx * (p.x - sensor.cx) / sx, dpy * (p.y - sensor.cy)))
+        .unzip()
+}
+
+/// Index of the point farthest from the image centre (Willson: first maximum of r²).
+fn far_point(xd: &[f64], yd: &[f64]) -> usize {
+    let mut far = 0;
+    let mut best = 0.0;
+    for (i, (x, y)) in xd.iter().zip(yd).enumerate() {
+        let d = x * x + y * y;
+        if d > best {
+            best = d;
+            far = i;
+        }
+    }
+    far
+}
+
+fn check_ty(ty: f64, tz: f64) -> Result<()> {
+    if !ty.is_finite() || ty.abs() < 1e-4 * tz.abs() {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!(
+                "Ty = {ty:.3e} mm is (nearly) zero: the world origin lies on the camera's \
+                 y_c = 0 plane; move the world origin away from the image centre and the \
+                 camera's Y axis"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Linear estimate of f and Tz from the y equations with κ1 = 0 (Tsai 1987, §III-B
+/// stage 2 step i): `[y_c' −Yd] (f, Tz)ᵀ = w_c Yd`, `y_c' = r4 x + r5 y + r6 z + Ty`,
+/// `w_c = r7 x + r8 y + r9 z`.
+fn approximate_f_tz(
+    r: &Matrix3<f64>,
+    ty: f64,
+    world: &[Point3<f64>],
+    yd: &[f64],
+) -> Result<(f64, f64)> {
+    let n = world.len();
+    let mut m = DMatrix::zeros(n, 2);
+    let mut b = DVector::zeros(n);
+    for (i, p) in world.iter().enumerate() {
+        m[(i, 0)] = r[(1, 0)] * p.x + r[(1, 1)] * p.y + r[(1, 2)] * p.z + ty;
+        m[(i, 1)] = -yd[i];
+        b[i] = (r[(2, 0)] * p.x + r[(2, 1)] * p.y + r[(2, 2)] * p.z) * yd[i];
+    }
+    let a = solve_ls(
+        m,
+        b,
+        "linear f and Tz (is the plane seen head-on, parallel to the image plane?)",
+    )?;
+    Ok((a[0], a[1]))
+}
+
+/// Coplanar linear stages (Willson's `cc_compute_*`): the world points must have z = 0.
+pub(crate) fn coplanar(
+    sensor: &SensorConstants,
+    world: &[Point3<f64>],
+    image: &[Point2<f64>],
+) -> Result<LinearEstimate> {
+    let n = world.len();
+    let (xd, yd) = distorted_sensor(sensor, sensor.sx, image);
+    // RAC: [Yd x, Yd y, Yd, −Xd x, −Xd y] U = Xd, U = (r1, r2, Tx, r4, r5)/Ty
+    let mut m = DMatrix::zeros(n, 5);
+    let mut b = DVector::zeros(n);
+    for (i, p) in world.iter().enumerate() {
+        m[(i, 0)] = yd[i] * p.x;
+        m[(i, 1)] = yd[i] * p.y;
+        m[(i, 2)] = yd[i];
+        m[(i, 3)] = -xd[i] * p.x;
+        m[(i, 4)] = -xd[i] * p.y;
+        b[i] = xd[i];
+    }
+    let u = solve_ls(
+        m,
+        b,
+        "radial alignment constraint (collinear points, or origin at the image centre?)",
+    )?;
+    let (r1p, r2p, r4p, r5p) = (u[0], u[1], u[3], u[4]);
+    // Ty² (Tsai 1987, eq. (13)–(14); Willson's special cases when a pair vanishes)
+    const EPS: f64 = 1e-8;
+    let ty2 = if r1p.abs() < EPS && r2p.abs() < EPS {
+        1.0 / (r4p * r4p + r5p * r5p)
+    } else if r4p.abs() < EPS && r5p.abs() < EPS {
+        1.0 / (r1p * r1p + r2p * r2p)
+    } else if r1p.abs() < EPS && r4p.abs() < EPS {
+        1.0 / (r2p * r2p + r5p * r5p)
+    } else if r2p.abs() < EPS && r5p.abs() < EPS {
+        1.0 / (r1p * r1p + r4p * r4p)
+    } else {
+        let sr = r1p * r1p + r2p * r2p + r4p * r4p + r5p * r5p;
+        let det = r1p * r5p - r4p * r2p;
+        (sr - (sr * sr - 4.0 * det * det).sqrt()) / (2.0 * det * det)
+    };
+    if !(ty2.is_finite() && ty2 > 0.0) {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!("Ty² = {ty2:e} from the radial alignment constraint"),
+        });
+    }
+    // sign of Ty from the point farthest from the centre (§III-B stage 1 step ii)
+    let far = far_point(&xd, &yd);
+    let mut ty = ty2.sqrt();
+    {
+        let x = u[0] * ty * world[far].x + u[1] * ty * world[far].y + u[2] * ty;
+        let y = u[3] * ty * world[far].x + u[4] * ty * world[far].y + ty;
+        if x.is_sign_negative() != xd[far].is_sign_negative()
+            || y.is_sign_negative() != yd[far].is_sign_negative()
+        {
+            ty = -ty;
+        }
+    }
+    let tx = u[2] * ty;
+    // R (step iii): rows 1 and 2 completed to unit length, row 3 their cross product
+    let r1 = u[0] * ty;
+    let r2 = u[1] * ty;
+    let r3 = (1.0 - r1 * r1 - r2 * r2).sqrt();
+    let r4 = u[3] * ty;
+    let r5 = u[4] * ty;
+    let mut r6 = (1.0 - r4 * r4 - r5 * r5).sqrt();
+    if !(r1 * r4 + r2 * r5).is_sign_negative() {
+        r6 = -r6;
+    }
+    if !(r3.is_finite() && r6.is_finite()) {
+        return Err(VisionError::DegenerateCalibration {
+            reason: "rotation rows from the radial alignment constraint exceed unit length".into(),
+        });
+    }
+    let mut r = Matrix3::new(
+        r1,
+        r2,
+        r3,
+        r4,
+        r5,
+        r6,
+        r2 * r6 - r3 * r5,
+        r3 * r4 - r1 * r6,
+        r1 * r5 - r2 * r4,
+    );
+    let (mut f, mut tz) = approximate_f_tz(&r, ty, world, &yd)?;
+    if f < 0.0 {
+        // the other solution of the orthonormal matrix (§III-B stage 1 step iii)
+        r[(0, 2)] = -r[(0, 2)];
+        r[(1, 2)] = -r[(1, 2)];
+        r[(2, 0)] = -r[(2, 0)];
+        r[(2, 1)] = -r[(2, 1)];
+        (f, tz) = approximate_f_tz(&r, ty, world, &yd)?;
+        if f < 0.0 {
+            return Err(VisionError::DegenerateCalibration {
+                reason: "f < 0 for both rotation solutions: possible handedness problem with \
+                         the data (left-handed world frame?)"
+                    .into(),
+            });
+        }
+    }
+    check_ty(ty, tz)?;
+    Ok(LinearEstimate {
+        r,
+        tx,
+        ty,
+        f,
+        tz,
+        sx: sensor.sx,
+        xd,
+        yd,
+    })
+}
+
+/// Non-coplanar linear stages (Willson's `ncc_compute_*`, with the orthonormal
+/// `ncc_compute_better_R`): estimates sx too.
+pub(crate) fn noncoplanar(
+    sensor: &SensorConstants,
+    world: &[Point3<f64>],
+    image: &[Point2<f64>],
+) -> Result<LinearEstimate> {
+    let n = world.len();
+    let (xd, yd) = distorted_sensor(sensor, sensor.sx, image);
+    // RAC: U = (sx r1, sx r2, sx r3, sx Tx, r4, r5, r6)/Ty (Tsai 1987, §III-C stage 1)
+    let mut m = DMatrix::zeros(n, 7);
+    let mut b = DVector::zeros(n);
+    for (i, p) in world.iter().enumerate() {
+        m[(i, 0)] = yd[i] * p.x;
+        m[(i, 1)] = yd[i] * p.y;
+        m[(i, 2)] = yd[i] * p.z;
+        m[(i, 3)] = yd[i];
+        m[(i, 4)] = -xd[i] * p.x;
+        m[(i, 5)] = -xd[i] * p.y;
+        m[(i, 6)] = -xd[i] * p.z;
+        b[i] = xd[i];
+    }
+    let u = solve_ls(
+        m,
+        b,
+        "radial alignment constraint (coplanar or collinear data given to the non-coplanar \
+         method?)",
+    )?;
+    let ty2 = 1.0 / (u[4] * u[4] + u[5] * u[5] + u[6] * u[6]);
+    if !(ty2.is_finite() && ty2 > 0.0) {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!("Ty² = {ty2:e} from the radial alignment constraint"),
+        });
+    }
+    let far = far_point(&xd, &yd);
+    let p = world[far];
+    let mut ty = ty2.sqrt();
+    {
+        let x = (u[0] * p.x + u[1] * p.y + u[2] * p.z + u[3]) * ty;
+        let y = (u[4] * p.x + u[5] * p.y + u[6] * p.z) * ty + ty;
+        if x.is_sign_negative() != xd[far].is_sign_negative()
+            || y.is_sign_negative() != yd[far].is_sign_negative()
+        {
+            ty = -ty;
+        }
+    }
+    // Willson keeps Tx = U4 Ty (Tsai: U4 Ty / sx); the basic method reproduces him.
+    let tx = u[3] * ty;
+    let sx = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() * ty.abs();
+    if !(sx.is_finite() && sx > 0.0) {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!("sx = {sx:e} from the radial alignment constraint"),
+        });
+    }
+    let (xd, yd) = distorted_sensor(sensor, sx, image);
+    let r1 = u[0] * ty / sx;
+    let r2 = u[1] * ty / sx;
+    let r3 = u[2] * ty / sx;
+    let r4 = u[4] * ty;
+    let r5 = u[5] * ty;
+    let r6 = u[6] * ty;
+    let r7 = r2 * r6 - r3 * r5;
+    // "better R": through the RPY angles of the estimate, hence orthonormal
+    let rz = r4.atan2(r1);
+    let (sg, cg) = rz.sin_cos();
+    let ry = (-r7).atan2(r1 * cg + r4 * sg);
+    let rx = (r3 * sg - r6 * cg).atan2(r5 * cg - r2 * sg);
+    let mut r = rotation_from_rpy(rx, ry, rz);
+    let (mut f, mut tz) = approximate_f_tz(&r, ty, world, &yd)?;
+    if f < 0.0 {
+        r[(0, 2)] = -r[(0, 2)];
+        r[(1, 2)] = -r[(1, 2)];
+        r[(2, 0)] = -r[(2, 0)];
+        r[(2, 1)] = -r[(2, 1)];
+        // Willson re-solves the angles but keeps this matrix for the next steps
+        let _ = rpy_from_rotation(&r);
+        (f, tz) = approximate_f_tz(&r, ty, world, &yd)?;
+        if f < 0.0 {
+            return Err(VisionError::DegenerateCalibration {
+                reason: "f < 0 for both rotation solutions: possible handedness problem with \
+                         the data (left-handed world frame?)"
+                    .into(),
+            });
+        }
+    }
+    check_ty(ty, tz)?;
+    Ok(LinearEstimate {
+        r,
+        tx,
+        ty,
+        f,
+        tz,
+        sx,
+        xd,
+        yd,
+    })
+}
