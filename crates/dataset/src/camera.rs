@@ -11,8 +11,8 @@ pub type CameraModel = TsaiCamera;
 /// Tsai's camera model (Tsai 1987, §II): a rigid transform from the robot frame R to the
 /// camera frame C, a pinhole of focal length f, radial distortion κ1, and the pixel grid.
 ///
-/// A point p_R (m) maps to p_C = R·p_R + T; undistorted sensor coordinates
-/// (Xu, Yu) = f·(x_C/z_C, y_C/z_C) (mm); distorted (Xd, Yd) with Xu = Xd(1 + κ1 r²),
+/// A point `p_R` (m) maps to `p_C = R·p_R + T`; undistorted sensor coordinates
+/// `(Xu, Yu) = f·(x_C/z_C, y_C/z_C)` (mm); distorted (Xd, Yd) with Xu = Xd(1 + κ1 r²),
 /// r² = Xd² + Yd²; pixels u = sx·Xd/dx + cx, v = Yd/dy + cy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TsaiCamera {

@@ -81,8 +81,11 @@ pub struct MrclamStats {
     pub steps_without_truth: usize,
 }
 
+/// Parsed rows of a text file: (1-based line, values).
+type Rows = Vec<(usize, Vec<f64>)>;
+
 /// Rows of a whitespace-separated MRCLAM file (`#` lines skipped), each with its 1-based line.
-fn rows(path: &Path, text: &str, columns: usize) -> Result<Vec<(usize, Vec<f64>)>> {
+fn rows(path: &Path, text: &str, columns: usize) -> Result<Rows> {
     let mut out = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
@@ -107,7 +110,7 @@ fn rows(path: &Path, text: &str, columns: usize) -> Result<Vec<(usize, Vec<f64>)
     Ok(out)
 }
 
-fn load(dir: &Path, name: &str, columns: usize) -> Result<(PathBuf, Vec<(usize, Vec<f64>)>)> {
+fn load(dir: &Path, name: &str, columns: usize) -> Result<(PathBuf, Rows)> {
     let (text, path) = read_text_or_gz(&dir.join(name))?;
     let r = rows(&path, &text, columns)?;
     Ok((path, r))
@@ -193,10 +196,12 @@ pub fn import_mrclam(dir: &Path, options: &MrclamOptions) -> Result<(Dataset, Mr
     if !(1..=5).contains(&o.robot) {
         return Err(DatasetError::invalid(&opath, "robot", "must be 1..=5"));
     }
-    if !(o.max_step_period > 0.0 && o.max_step_period.is_finite())
-        || !(o.start >= 0.0 && o.start.is_finite())
-        || o.duration.is_some_and(|d| !(d > 0.0 && d.is_finite()))
-        || !(o.max_truth_gap >= 0.0)
+    let positive = |v: f64| v > 0.0 && v.is_finite();
+    let non_negative = |v: f64| v >= 0.0 && v.is_finite();
+    if !positive(o.max_step_period)
+        || !non_negative(o.start)
+        || o.duration.is_some_and(|d| !positive(d))
+        || !non_negative(o.max_truth_gap)
     {
         return Err(DatasetError::invalid(
             &opath,

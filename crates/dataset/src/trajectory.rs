@@ -17,11 +17,11 @@ pub const TRAJECTORY_HEADER: &str = "step,time,nominal_x,nominal_y,nominal_phi,o
 pub struct Step {
     /// Time of the step (s, relative to the manifest's `time_origin`).
     pub time: f64,
-    /// Nominal location x_wr the robot was commanded to (W), when the data have one.
+    /// Nominal location `x_wr` the robot was commanded to (W), when the data have one.
     pub nominal: Option<Location>,
     /// Odometric location (in the odometry frame O, see the manifest's `frames`).
     pub odometry: Location,
-    /// True (or reference) location x_wr in W, when known at this step.
+    /// True (or reference) location `x_wr` in W, when known at this step.
     pub truth: Option<Location>,
 }
 
