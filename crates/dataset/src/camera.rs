@@ -2,10 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The camera model stored in the manifest.
-///
-/// Placeholder until `cps_vision::camera` lands: the Tsai (1987) parameters, written with
-/// the same names, so that the switch to the vision crate's type keeps the file format.
+/// The camera model stored in the manifest: Tsai's parameters (see [`TsaiCamera`]),
+/// convertible to and from `cps-vision`'s [`cps_vision::camera::Camera`].
 pub type CameraModel = TsaiCamera;
 
 /// Tsai's camera model (Tsai 1987, §II): a rigid transform from the robot frame R to the
@@ -16,9 +14,11 @@ pub type CameraModel = TsaiCamera;
 /// r² = Xd² + Yd²; pixels u = sx·Xd/dx + cx, v = Yd/dy + cy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TsaiCamera {
-    /// Rotation R (row-major 3 × 3) from the robot frame R to the camera frame C.
+    /// Rotation R (row-major 3 × 3) from the robot frame R (x forward, y left, z up) to the
+    /// camera frame C (x right, y down, z along the optical axis).
     pub rotation: [[f64; 3]; 3],
-    /// Translation T (m): the robot origin in the camera frame.
+    /// Translation T (**m**): the robot origin in the camera frame C (x right, y down,
+    /// z along the optical axis). `cps-vision` uses mm: see [`TsaiCamera::to_vision`].
     pub translation: [f64; 3],
     /// Effective focal length f (mm).
     pub f: f64,
@@ -34,6 +34,46 @@ pub struct TsaiCamera {
     pub dx: f64,
     /// Centre-to-centre distance of the sensor elements along y (mm/px).
     pub dy: f64,
+}
+
+impl TsaiCamera {
+    /// The `cps-vision` camera for images `width` pixels wide, with Ncx = Nfx = `width`
+    /// (so that d'x = `dx`) and the translation converted to **millimetres** (the vision
+    /// crate's unit, Willson's convention): project robot-frame points given in mm.
+    ///
+    /// # Errors
+    /// The vision crate's validation (non-finite or non-positive parameters, R not a
+    /// rotation).
+    pub fn to_vision(&self, width: u32) -> cps_vision::Result<cps_vision::camera::Camera> {
+        let n = f64::from(width.max(1));
+        let sensor = cps_vision::camera::SensorConstants::new(
+            n, n, self.dx, self.dy, self.cx, self.cy, self.sx,
+        )?;
+        let r = nalgebra::Matrix3::from_fn(|i, j| self.rotation[i][j]);
+        let t = nalgebra::Vector3::from(self.translation) * 1000.0;
+        cps_vision::camera::Camera::new(sensor, self.f, self.kappa1, r, t)
+    }
+
+    /// The stored parameters of a `cps-vision` camera whose world frame is the robot frame
+    /// in mm (translation converted to m; `dx` becomes d'x = dx·Ncx/Nfx).
+    pub fn from_vision(c: &cps_vision::camera::Camera) -> TsaiCamera {
+        let r = &c.r;
+        TsaiCamera {
+            rotation: [
+                [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+                [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+                [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+            ],
+            translation: [c.t.x / 1000.0, c.t.y / 1000.0, c.t.z / 1000.0],
+            f: c.f,
+            kappa1: c.kappa1,
+            cx: c.sensor.cx,
+            cy: c.sensor.cy,
+            sx: c.sensor.sx,
+            dx: c.sensor.dpx(),
+            dy: c.sensor.dpy(),
+        }
+    }
 }
 
 /// A camera of the robot.
@@ -53,6 +93,17 @@ pub struct CameraSensor {
     /// σ of an edge's image column (px), for the projection rays' uncertainty.
     #[serde(default)]
     pub pixel_sigma: f64,
+}
+
+impl CameraSensor {
+    /// This camera as a `cps-vision` camera (robot frame in mm; see
+    /// [`TsaiCamera::to_vision`]).
+    ///
+    /// # Errors
+    /// As [`TsaiCamera::to_vision`].
+    pub fn vision_camera(&self) -> cps_vision::Result<cps_vision::camera::Camera> {
+        self.model.to_vision(self.width)
+    }
 }
 
 fn gray8() -> String {

@@ -1,23 +1,25 @@
 //! Importer for CARMEN text logs (raw or corrected), with an optional reference trajectory
 //! from a corrected log of the same run.
 //!
-//! Messages read: `FLASER n r… x y θ odom_x odom_y odom_θ ipc host logger` and
-//! `ROBOTLASER1 … n r… n_rem rem… laser_x laser_y laser_θ robot_x robot_y robot_θ tv rv fsd ssd
-//! turn_axis ipc host logger`; `PARAM robot_frontlaser_offset` and `laser_front_laser_type`.
-//! Every other message (`ODOM`, `NEFF`, `RAWLASER*`, …) is counted and skipped.
-//! FLASER lines give no angles: the CARMEN convention is used, beam 0 at −90° (robot's right),
-//! counter-clockwise, resolution 180°/(n−1) for n = 181, 361 and 180°/n for n = 180, 360.
-//! A reading at or above the sensor's maximum (81.83/81.91 m in these logs, 50 m in ACES)
-//! means "no return": [`LaserSensor::max_range`] is set to it, so that
-//! [`LaserSensor::is_valid_range`] drops those beams.
+//! The log is read with `cps-laser`'s CARMEN reader ([`cps_laser::carmen::CarmenReader`]):
+//! `FLASER` and `ROBOTLASER1` scans become steps (`RAWLASER*` scans carry no pose and are
+//! skipped); `ODOM`, `PARAM` and unknown messages are not used. FLASER lines give no angles:
+//! the CARMEN convention is used, beam 0 at −fov/2 (robot's right), counter-clockwise,
+//! resolution fov/(n−1) for n = 181, 361 and fov/n for n = 180, 360. A reading at or above
+//! [`CarmenImportOptions::max_range`] (FLASER; ROBOTLASER1 states its own) is "no return"
+//! (81.83/81.91 m in these logs, 50 m in ACES), so that [`LaserSensor::is_valid_range`]
+//! drops it.
 //!
 //! One step per laser scan. The odometric location is the log's odometry pose; the true
-//! (reference) location comes from [`CarmenReference`].
-//!
-//! This parser is local to the dataset crate: `cps-laser` has no CARMEN reader (yet).
+//! (reference) location comes from [`CarmenReference`]. Times are the logger timestamps
+//! relative to the first imported scan; the manifest's `time_origin` is the first scan's
+//! IPC (Unix) time unless the log printed it rounded (`1.13486e+09` in corrected logs).
 
 use std::path::{Path, PathBuf};
 
+use cps_laser::LaserError;
+use cps_laser::carmen::{CarmenOptions, CarmenReader};
+use cps_laser::scan::BeamAngles;
 use cps_spmodel::{Location, normalize_angle};
 use serde::{Deserialize, Serialize};
 
@@ -37,7 +39,8 @@ pub enum CarmenReference {
     /// locations equal them (such logs hold no raw odometry).
     LogPoses,
     /// A join table `raw_scan_index logger_t ipc_t x y θ` (`#` comments), e.g.
-    /// `csail-reference-poses.txt`: the pose of the scan with that 0-based index.
+    /// `csail-reference-poses.txt`: the pose of the scan with that 0-based index (counted
+    /// over the log's FLASER/ROBOTLASER1 scans).
     JoinTable(PathBuf),
     /// A corrected log of the same run: each of its scans is matched, in order, to the raw
     /// scan with identical ranges, and lends it its pose.
@@ -46,29 +49,35 @@ pub enum CarmenReference {
 
 /// Options of [`import_carmen`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CarmenOptions {
-    /// Dataset name written to the manifest; empty → the log's file stem.
+pub struct CarmenImportOptions {
+    /// Dataset name written to the manifest; empty → the log's file name up to its first dot.
     pub name: String,
-    /// Angle of FLASER beam 0 in the laser frame (rad). Default −π/2 (CARMEN's).
-    pub first_angle: f64,
-    /// "No return" threshold (m): readings `≥ max_range` are invalid. `None` → the largest
-    /// reading of the imported scans (the sensor's no-return value) or ROBOTLASER1's field.
-    pub max_range: Option<f64>,
+    /// Field of view of FLASER scans (rad, > 0). Default π.
+    pub flaser_fov: f64,
+    /// "No return" threshold of FLASER scans (m): readings `≥ max_range` are invalid.
+    /// Default 50 m (as `cps-laser`), below the logs' no-return values 81.83/81.91 m.
+    pub max_range: f64,
+    /// Minimum valid range (m). Default 0.02 m.
+    pub min_range: f64,
     /// σ of a range (m) written to the manifest. Default 0.01 m (SICK LMS class).
     pub range_sigma: f64,
+    /// σ of a beam's bearing (rad) written to the manifest. Default 0.0005 rad.
+    pub angle_sigma: f64,
     /// Keep only the scans that have a reference pose.
     pub only_reference_steps: bool,
     /// Import at most this many scans (counted after `only_reference_steps`).
     pub max_scans: Option<usize>,
 }
 
-impl Default for CarmenOptions {
+impl Default for CarmenImportOptions {
     fn default() -> Self {
-        CarmenOptions {
+        CarmenImportOptions {
             name: String::new(),
-            first_angle: -std::f64::consts::FRAC_PI_2,
-            max_range: None,
+            flaser_fov: std::f64::consts::PI,
+            max_range: 50.0,
+            min_range: 0.02,
             range_sigma: 0.01,
+            angle_sigma: 0.0005,
             only_reference_steps: false,
             max_scans: None,
         }
@@ -78,43 +87,91 @@ impl Default for CarmenOptions {
 /// Counts of what the importer read and skipped.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CarmenStats {
-    /// Laser scans in the log.
+    /// Laser scans with a pose in the log (FLASER, ROBOTLASER1).
     pub scans_in_log: usize,
+    /// RAWLASER scans skipped (no pose).
+    pub raw_laser_skipped: usize,
     /// Steps written.
     pub steps: usize,
     /// Steps with a reference pose.
     pub steps_with_reference: usize,
     /// Reference poses (join rows or corrected scans) that matched no scan.
     pub unmatched_references: usize,
-    /// Other messages skipped (`ODOM`, `NEFF`, `RAWLASER*`, …).
-    pub skipped_messages: usize,
-    /// The no-return threshold used (m).
-    pub max_range: f64,
 }
 
-/// One laser message of a log.
+/// One laser scan of a log, as the importer needs it.
 #[derive(Debug, Clone)]
 struct RawScan {
     line: usize,
     ranges: Vec<f64>,
     /// Pose the logger attached (corrected logs: the corrected pose).
     pose: Location,
-    /// Odometry pose.
+    /// Odometry pose (ROBOTLASER1: the robot pose).
     odom: Location,
     ipc: f64,
-    /// The ipc time as printed had full precision (not `%g`-rounded).
-    ipc_precise: bool,
     logger: f64,
-    /// ROBOTLASER1 geometry: (start angle, resolution, max range, laser offset in R).
-    geometry: Option<(f64, f64, f64, Location)>,
+    /// Beam geometry: (first angle, increment, min range, max range, laser in R).
+    geometry: (f64, f64, f64, f64, Location),
 }
 
 #[derive(Debug, Default)]
 struct Log {
     scans: Vec<RawScan>,
-    front_offset: f64,
-    laser_type: Option<String>,
-    skipped: usize,
+    raw_laser_skipped: usize,
+}
+
+fn laser_error(path: &Path, e: &LaserError) -> DatasetError {
+    let line = match e {
+        LaserError::Truncated { line, .. }
+        | LaserError::BadField { line, .. }
+        | LaserError::Io { line, .. } => *line,
+        _ => 0,
+    };
+    DatasetError::parse(path, line, e.to_string())
+}
+
+fn parse_log(path: &Path, text: &str, options: &CarmenImportOptions) -> Result<Log> {
+    let opts = CarmenOptions {
+        flaser_fov: options.flaser_fov,
+        flaser_max_range: options.max_range,
+        min_range: options.min_range,
+        ..CarmenOptions::default()
+    };
+    let mut log = Log::default();
+    for rec in CarmenReader::with_options(text.as_bytes(), opts).lasers() {
+        let rec = rec.map_err(|e| laser_error(path, &e))?;
+        let Some(pose) = rec.x_wr else {
+            log.raw_laser_skipped += 1;
+            continue;
+        };
+        let (start, inc) = match &rec.scan.angles {
+            BeamAngles::Uniform { start, increment } => (*start, *increment),
+            BeamAngles::Explicit(a) => {
+                let inc = if a.len() > 1 {
+                    (a[a.len() - 1] - a[0]) / (a.len() - 1) as f64
+                } else {
+                    0.0
+                };
+                (a.first().copied().unwrap_or(0.0), inc)
+            }
+        };
+        log.scans.push(RawScan {
+            line: rec.line,
+            ranges: rec.scan.ranges,
+            pose,
+            odom: rec.odometry.unwrap_or(pose),
+            ipc: rec.ipc_timestamp,
+            logger: rec.logger_timestamp,
+            geometry: (
+                start,
+                inc,
+                rec.scan.min_range,
+                rec.scan.max_range,
+                rec.scan.x_rs,
+            ),
+        });
+    }
+    Ok(log)
 }
 
 fn loc(path: &Path, line: usize, f: &[&str], names: [&str; 3]) -> Result<Location> {
@@ -125,123 +182,12 @@ fn loc(path: &Path, line: usize, f: &[&str], names: [&str; 3]) -> Result<Locatio
     ))
 }
 
-fn need(path: &Path, line: usize, f: &[&str], n: usize, what: &str) -> Result<()> {
-    if f.len() < n {
-        return Err(DatasetError::parse(
-            path,
-            line,
-            format!("truncated {what}: {} fields, at least {n} needed", f.len()),
-        ));
-    }
-    Ok(())
-}
-
-fn parse_log(path: &Path, text: &str) -> Result<Log> {
-    let mut log = Log::default();
-    for (i, raw) in text.lines().enumerate() {
-        let line = i + 1;
-        let f: Vec<&str> = raw.split_whitespace().collect();
-        let Some(&kind) = f.first() else { continue };
-        if kind.starts_with('#') {
-            continue;
-        }
-        match kind {
-            "FLASER" => {
-                need(path, line, &f, 2, "FLASER")?;
-                let n = parse_usize(path, line, "num_readings", f[1])?;
-                need(path, line, &f, 2 + n + 9, "FLASER")?;
-                let mut ranges = Vec::with_capacity(n);
-                for (j, s) in f[2..2 + n].iter().enumerate() {
-                    ranges.push(parse_f64(path, line, &format!("range {j}"), s)?);
-                }
-                let p = 2 + n;
-                let ipc_s = f[p + 6];
-                log.scans.push(RawScan {
-                    line,
-                    ranges,
-                    pose: loc(path, line, &f[p..p + 3], ["x", "y", "theta"])?,
-                    odom: loc(
-                        path,
-                        line,
-                        &f[p + 3..p + 6],
-                        ["odom_x", "odom_y", "odom_theta"],
-                    )?,
-                    ipc: parse_f64(path, line, "ipc_timestamp", ipc_s)?,
-                    ipc_precise: !ipc_s.contains(['e', 'E']),
-                    logger: parse_f64(path, line, "logger_timestamp", f[p + 8])?,
-                    geometry: None,
-                });
-            }
-            "ROBOTLASER1" => {
-                need(path, line, &f, 9, "ROBOTLASER1")?;
-                let start = parse_f64(path, line, "start_angle", f[2])?;
-                let res = parse_f64(path, line, "angular_res", f[4])?;
-                let maxr = parse_f64(path, line, "max_range", f[5])?;
-                let n = parse_usize(path, line, "num_readings", f[8])?;
-                need(path, line, &f, 9 + n + 1, "ROBOTLASER1")?;
-                let mut ranges = Vec::with_capacity(n);
-                for (j, s) in f[9..9 + n].iter().enumerate() {
-                    ranges.push(parse_f64(path, line, &format!("range {j}"), s)?);
-                }
-                let nrem = parse_usize(path, line, "num_remissions", f[9 + n])?;
-                let p = 9 + n + 1 + nrem;
-                need(path, line, &f, p + 14, "ROBOTLASER1")?;
-                let laser = loc(
-                    path,
-                    line,
-                    &f[p..p + 3],
-                    ["laser_x", "laser_y", "laser_theta"],
-                )?;
-                let robot = loc(
-                    path,
-                    line,
-                    &f[p + 3..p + 6],
-                    ["robot_x", "robot_y", "robot_theta"],
-                )?;
-                let ipc_s = f[p + 11];
-                log.scans.push(RawScan {
-                    line,
-                    ranges,
-                    pose: robot,
-                    odom: robot,
-                    ipc: parse_f64(path, line, "ipc_timestamp", ipc_s)?,
-                    ipc_precise: !ipc_s.contains(['e', 'E']),
-                    logger: parse_f64(path, line, "logger_timestamp", f[p + 13])?,
-                    geometry: Some((start, res, maxr, robot.relative(&laser))),
-                });
-            }
-            "PARAM" if f.len() >= 3 => {
-                match f[1] {
-                    "robot_frontlaser_offset" => {
-                        log.front_offset = parse_f64(path, line, "robot_frontlaser_offset", f[2])?;
-                    }
-                    "laser_front_laser_type" => log.laser_type = Some(f[2].to_owned()),
-                    _ => {}
-                }
-                log.skipped += 1;
-            }
-            _ => log.skipped += 1,
-        }
-    }
-    Ok(log)
-}
-
-/// Angular resolution of an n-beam FLASER scan over 180° (CARMEN's convention).
-fn flaser_increment(n: usize) -> f64 {
-    let pi = std::f64::consts::PI;
-    match n {
-        181 | 361 => pi / (n - 1) as f64,
-        180 | 360 => pi / n as f64,
-        n if n > 1 => pi / (n - 1) as f64,
-        _ => pi,
-    }
-}
-
 /// Reference poses per scan index.
 fn reference_poses(
     log_path: &Path,
     log: &Log,
     reference: &CarmenReference,
+    options: &CarmenImportOptions,
     stats: &mut CarmenStats,
 ) -> Result<Vec<Option<Location>>> {
     let n = log.scans.len();
@@ -295,7 +241,7 @@ fn reference_poses(
             }
         }
         CarmenReference::CorrectedLog(p) => {
-            let corrected = parse_log(p, &read_text(p)?)?;
+            let corrected = parse_log(p, &read_text(p)?, options)?;
             let mut next = 0;
             for c in &corrected.scans {
                 let found = log.scans[next..].iter().position(|s| {
@@ -326,15 +272,15 @@ fn reference_poses(
 pub fn import_carmen(
     log_path: &Path,
     reference: &CarmenReference,
-    options: &CarmenOptions,
+    options: &CarmenImportOptions,
 ) -> Result<(Dataset, CarmenStats)> {
-    let log = parse_log(log_path, &read_text(log_path)?)?;
+    let log = parse_log(log_path, &read_text(log_path)?, options)?;
     let mut stats = CarmenStats {
         scans_in_log: log.scans.len(),
-        skipped_messages: log.skipped,
+        raw_laser_skipped: log.raw_laser_skipped,
         ..CarmenStats::default()
     };
-    let refs = reference_poses(log_path, &log, reference, &mut stats)?;
+    let refs = reference_poses(log_path, &log, reference, options, &mut stats)?;
     let mut keep: Vec<usize> = (0..log.scans.len())
         .filter(|&k| !options.only_reference_steps || refs[k].is_some())
         .collect();
@@ -352,29 +298,16 @@ pub fn import_carmen(
     let beams = s0.ranges.len();
     for &k in &keep {
         let s = &log.scans[k];
-        if s.ranges.len() != beams {
+        if s.ranges.len() != beams || s.geometry != s0.geometry {
             return Err(DatasetError::invalid(
                 log_path,
                 format!("line {}", s.line),
-                format!("{} beams, but the first scan has {beams}", s.ranges.len()),
+                "beam count, angles, range limits or sensor location differ from the first \
+                 scan's (one laser per dataset)",
             ));
         }
     }
-    let (first_angle, increment, geometry_max, x_rs) = match s0.geometry {
-        Some((start, res, maxr, x_rs)) => (start, res, Some(maxr), x_rs),
-        None => (
-            options.first_angle,
-            flaser_increment(beams),
-            None,
-            Location::new(log.front_offset, 0.0, 0.0),
-        ),
-    };
-    let max_seen = keep
-        .iter()
-        .flat_map(|&k| log.scans[k].ranges.iter().copied())
-        .fold(0.0f64, f64::max);
-    let max_range = options.max_range.or(geometry_max).unwrap_or(max_seen);
-    stats.max_range = max_range;
+    let (first_angle, increment, min_range, max_range, x_rs) = s0.geometry;
 
     let name = if options.name.is_empty() {
         log_path
@@ -401,7 +334,8 @@ pub fn import_carmen(
             inputs,
         },
     );
-    m.time_origin = s0.ipc_precise.then_some(s0.ipc);
+    // `%g`-printed IPC times are multiples of 10⁴ s: not a usable origin.
+    m.time_origin = (s0.ipc.is_finite() && s0.ipc % 1e4 != 0.0).then_some(s0.ipc);
     let corrected_only = *reference == CarmenReference::LogPoses;
     m.frames = Frames {
         world: "W: the corrected (SLAM) map frame of the reference poses".to_owned(),
@@ -423,30 +357,42 @@ pub fn import_carmen(
         });
     }
     m.laser = Some(LaserSensor {
-        model: log
-            .laser_type
-            .as_ref()
-            .map_or_else(|| "CARMEN front laser".to_owned(), |t| format!("SICK {t}")),
+        model: "CARMEN front laser (SICK LMS class)".to_owned(),
         x_rs,
         height: 0.0,
         beams,
         first_angle,
         angle_increment: increment,
-        min_range: 0.0,
+        min_range,
         max_range,
         range_sigma: options.range_sigma,
-        angle_sigma: 0.0,
+        angle_sigma: options.angle_sigma,
     });
     let mut ds = Dataset::new(m);
-    let t0 = s0.logger;
+    // Logger times when the log has them, else IPC times.
+    let clock = |s: &RawScan| {
+        if s0.logger.is_finite() {
+            s.logger
+        } else {
+            s.ipc
+        }
+    };
+    let t0 = clock(s0);
     for &k in &keep {
         let s = &log.scans[k];
-        let time = s.logger - t0;
+        let time = clock(s) - t0;
+        if !time.is_finite() {
+            return Err(DatasetError::invalid(
+                log_path,
+                format!("line {}", s.line),
+                "scan without a timestamp",
+            ));
+        }
         if ds.trajectory.last().is_some_and(|last| time < last.time) {
             return Err(DatasetError::invalid(
                 log_path,
                 format!("line {}", s.line),
-                format!("logger time {} goes backwards", s.logger),
+                format!("time {} goes backwards", clock(s)),
             ));
         }
         let truth = refs[k].map(|x| Location::new(x.x, x.y, normalize_angle(x.phi)));
@@ -471,13 +417,13 @@ pub fn import_carmen(
     stats.steps = ds.steps();
     stats.steps_with_reference = ds.trajectory.iter().filter(|s| s.truth.is_some()).count();
     ds.manifest.description = format!(
-        "CARMEN log {}: {} of {} scans imported, {} with a reference pose; {} other messages \
-         skipped; no-return threshold {} m",
+        "CARMEN log {}: {} of {} scans imported, {} with a reference pose; {} RAWLASER \
+         scans skipped; no-return threshold {} m",
         file_name(log_path),
         stats.steps,
         stats.scans_in_log,
         stats.steps_with_reference,
-        stats.skipped_messages,
+        stats.raw_laser_skipped,
         max_range
     );
     ds.validate()?;
@@ -493,37 +439,46 @@ fn file_name(p: &Path) -> String {
 mod tests {
     use super::*;
 
+    fn log(text: &str) -> Result<Log> {
+        parse_log(Path::new("x.log"), text, &CarmenImportOptions::default())
+    }
+
     #[test]
     fn robotlaser1_lines_are_read() {
         // 3 beams from −0.1 rad at 0.1 rad, 2 remissions, laser 0.2 m ahead of the robot.
         let line = "ROBOTLASER1 0 -0.1 0.2 0.1 30.0 0.01 0 3 1.0 2.0 30.0 2 5 6 \
                     1.2 2.0 0.0 1.0 2.0 0.0 0.1 0.0 0.5 0.5 0.0 1134864642.5 host 12.5";
-        let log = parse_log(Path::new("x.log"), line).unwrap();
+        let log = log(line).unwrap();
         let s = &log.scans[0];
         assert_eq!(s.ranges, vec![1.0, 2.0, 30.0]);
         assert!((s.logger - 12.5).abs() < 1e-12);
-        let (start, res, maxr, x_rs) = s.geometry.unwrap();
+        let (start, res, _, maxr, x_rs) = s.geometry;
         assert!((start + 0.1).abs() < 1e-12 && (res - 0.1).abs() < 1e-12);
         assert!((maxr - 30.0).abs() < 1e-12);
         assert!(x_rs.distance(&Location::new(0.2, 0.0, 0.0)) < 1e-12);
     }
 
     #[test]
-    fn flaser_resolution_follows_carmen() {
+    fn flaser_geometry_follows_carmen() {
         let pi = std::f64::consts::PI;
-        assert!((flaser_increment(361) - pi / 360.0).abs() < 1e-15);
-        assert!((flaser_increment(181) - pi / 180.0).abs() < 1e-15);
-        assert!((flaser_increment(180) - pi / 180.0).abs() < 1e-15);
-        assert!((flaser_increment(360) - pi / 360.0).abs() < 1e-15);
+        let text = "PARAM robot_frontlaser_offset 0.25\n\
+                    FLASER 361 "
+            .to_owned()
+            + &"1.0 ".repeat(361)
+            + "0 0 0 0 0 0 1.5 h 0.5\nRAWLASER1 0 -1.5 3.0 1.0 30 0.01 0 3 1 2 3 0 2.0 h 1.0\n";
+        let log = log(&text).unwrap();
+        assert_eq!(log.scans.len(), 1);
+        assert_eq!(log.raw_laser_skipped, 1);
+        let (start, inc, _, maxr, x_rs) = log.scans[0].geometry;
+        assert!((start + pi / 2.0).abs() < 1e-15 && (inc - pi / 360.0).abs() < 1e-15);
+        assert!((maxr - 50.0).abs() < 1e-15);
+        assert!((x_rs.x - 0.25).abs() < 1e-15);
     }
 
     #[test]
     fn truncated_lines_name_the_line() {
-        let text = "# c\nPARAM robot_frontlaser_offset 0.1\nFLASER 3 1.0 2.0\n";
-        let e = parse_log(Path::new("x.log"), text).unwrap_err();
-        assert!(
-            e.to_string().starts_with("x.log:3: truncated FLASER"),
-            "{e}"
-        );
+        let e = log("# c\nPARAM robot_frontlaser_offset 0.1\nFLASER 3 1.0 2.0\n").unwrap_err();
+        assert!(matches!(e, DatasetError::Parse { line: 3, .. }), "{e}");
+        assert!(e.to_string().starts_with("x.log:3:"), "{e}");
     }
 }

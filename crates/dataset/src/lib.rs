@@ -15,7 +15,7 @@ mod trajectory;
 pub use camera::{
     CalibrationImage, CalibrationPattern, CameraModel, CameraSensor, ImageRecord, Pose3, TsaiCamera,
 };
-pub use carmen::{CarmenOptions, CarmenReference, CarmenStats, import_carmen};
+pub use carmen::{CarmenImportOptions, CarmenReference, CarmenStats, import_carmen};
 pub use dataset::{
     CALIBRATION_FILE, Dataset, IMAGES_FILE, IMAGES_HEADER, LANDMARKS_FILE, LASER_FILE,
     MANIFEST_FILE, MAP_FILE, TRAJECTORY_FILE, WriteOptions, format_images, parse_images,

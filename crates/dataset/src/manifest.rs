@@ -236,6 +236,15 @@ impl LaserSensor {
         self.first_angle + self.angle_increment * i as f64
     }
 
+    /// The `cps-laser` noise model: σ of range and bearing, no growth with range.
+    pub fn noise(&self) -> cps_laser::NoiseModel {
+        cps_laser::NoiseModel {
+            sigma_range: self.range_sigma,
+            sigma_range_per_m: 0.0,
+            sigma_bearing: self.angle_sigma,
+        }
+    }
+
     /// Whether `r` is a valid return (`min_range ≤ r < max_range`, and finite).
     pub fn is_valid_range(&self, r: f64) -> bool {
         r.is_finite() && r > 0.0 && r >= self.min_range && r < self.max_range

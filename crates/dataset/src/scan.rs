@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DatasetError, Result};
+use crate::manifest::LaserSensor;
 
 /// One laser scan (a line of `laser.jsonl`). Beam geometry, range limits and noise are in
 /// the manifest's [`crate::LaserSensor`].
@@ -20,6 +21,24 @@ pub struct ScanRecord {
     /// Reflectance / remission per beam (sensor units), when recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub intensities: Option<Vec<f64>>,
+}
+
+impl ScanRecord {
+    /// The scan as a `cps-laser` [`cps_laser::Scan`] with the sensor's beam geometry, range
+    /// limits, location on the robot and noise model (ranges are copied).
+    pub fn to_scan(&self, sensor: &LaserSensor) -> cps_laser::Scan {
+        cps_laser::Scan {
+            angles: cps_laser::BeamAngles::Uniform {
+                start: sensor.first_angle,
+                increment: sensor.angle_increment,
+            },
+            ranges: self.ranges.clone(),
+            min_range: sensor.min_range,
+            max_range: sensor.max_range,
+            x_rs: sensor.x_rs,
+            noise: sensor.noise(),
+        }
+    }
 }
 
 /// Formats scans as JSON lines.

@@ -14,7 +14,7 @@ const RAW: &str = "mit-csail-first200.clf.gz";
 const CORRECTED: &str = "csail-corrected-first30.log.gz";
 const JOIN: &str = "csail-reference-poses-first200.txt";
 
-fn raw_with(reference: CarmenReference, options: &CarmenOptions) -> (Dataset, CarmenStats) {
+fn raw_with(reference: CarmenReference, options: &CarmenImportOptions) -> (Dataset, CarmenStats) {
     import_carmen(&data(RAW), &reference, options).unwrap()
 }
 
@@ -22,7 +22,7 @@ fn raw_with(reference: CarmenReference, options: &CarmenOptions) -> (Dataset, Ca
 fn raw_log_with_join_table() {
     let (ds, st) = raw_with(
         CarmenReference::JoinTable(data(JOIN)),
-        &CarmenOptions::default(),
+        &CarmenImportOptions::default(),
     );
     assert_eq!(st.scans_in_log, 200);
     assert_eq!(ds.steps(), 200);
@@ -32,8 +32,9 @@ fn raw_log_with_join_table() {
     assert_eq!(laser.beams, 361);
     assert!((laser.angle_increment - std::f64::consts::PI / 360.0).abs() < 1e-15);
     assert!((laser.first_angle + std::f64::consts::FRAC_PI_2).abs() < 1e-15);
-    assert!((laser.max_range - 81.91).abs() < 1e-12);
+    assert!((laser.max_range - 50.0).abs() < 1e-12);
     assert!(!laser.is_valid_range(81.91) && laser.is_valid_range(1.4));
+    assert!((laser.min_range - 0.02).abs() < 1e-12);
     // Join row `61 13.121886 1134864642.914187 0.154 0.068 0.562729`.
     let s = ds.trajectory[61];
     assert!(
@@ -53,7 +54,7 @@ fn raw_log_with_join_table() {
 
 #[test]
 fn corrected_log_matching_equals_the_join_table() {
-    let o = CarmenOptions::default();
+    let o = CarmenImportOptions::default();
     let (a, _) = raw_with(CarmenReference::JoinTable(data(JOIN)), &o);
     let (b, st) = raw_with(CarmenReference::CorrectedLog(data(CORRECTED)), &o);
     assert_eq!(st.unmatched_references, 0);
@@ -71,9 +72,9 @@ fn odometry_and_reference_agree_on_relative_motion() {
     // scans, with sharp turns, 0.10 m and 0.18 rad (checked by an independent script).
     let (ds, _) = raw_with(
         CarmenReference::JoinTable(data(JOIN)),
-        &CarmenOptions {
+        &CarmenImportOptions {
             only_reference_steps: true,
-            ..CarmenOptions::default()
+            ..CarmenImportOptions::default()
         },
     );
     assert_eq!(ds.steps(), 30);
@@ -97,11 +98,11 @@ fn corrected_log_alone() {
     let (ds, st) = import_carmen(
         &data(CORRECTED),
         &CarmenReference::LogPoses,
-        &CarmenOptions::default(),
+        &CarmenImportOptions::default(),
     )
     .unwrap();
     assert_eq!(ds.steps(), 30);
-    assert!(st.skipped_messages > 100); // PARAM, ODOM, NEFF
+    assert_eq!(st.scans_in_log, 30);
     assert!(ds.trajectory.iter().all(|s| Some(s.odometry) == s.truth));
     // Rounded %g timestamps: no absolute time origin.
     assert_eq!(ds.manifest.time_origin, None);
@@ -111,10 +112,10 @@ fn corrected_log_alone() {
 fn round_trip_and_limits() {
     let (ds, _) = raw_with(
         CarmenReference::JoinTable(data(JOIN)),
-        &CarmenOptions {
+        &CarmenImportOptions {
             max_scans: Some(80),
             name: "csail-80".to_owned(),
-            ..CarmenOptions::default()
+            ..CarmenImportOptions::default()
         },
     );
     assert_eq!(ds.steps(), 80);
@@ -139,14 +140,14 @@ fn wrong_inputs_are_refused() {
     let e = import_carmen(
         &data(RAW),
         &CarmenReference::JoinTable(bad),
-        &CarmenOptions::default(),
+        &CarmenImportOptions::default(),
     )
     .unwrap_err();
     assert!(e.to_string().contains("join.txt: line 2"), "{e}");
     let e = import_carmen(
         &data("nope.clf"),
         &CarmenReference::None,
-        &CarmenOptions::default(),
+        &CarmenImportOptions::default(),
     )
     .unwrap_err();
     assert!(matches!(e, DatasetError::MissingFile { .. }));

@@ -515,3 +515,42 @@ proptest! {
         prop_assert_eq!(back, scans);
     }
 }
+
+#[test]
+fn conversions_to_the_sensor_crates() {
+    let ds = full_dataset(2);
+    let laser = ds.manifest.laser.as_ref().unwrap();
+    let scan = ds.scans[1].to_scan(laser);
+    scan.validate().unwrap();
+    assert_eq!(scan.len(), 361);
+    assert!((scan.angle(360) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    assert!((scan.noise.sigma_range - 0.01).abs() < 1e-15);
+    assert_eq!(scan.x_rs, laser.x_rs);
+
+    let cam = &ds.manifest.cameras[1];
+    let v = cam.vision_camera().unwrap();
+    // A point 3 m ahead on the optical axis's side projects where the stored model says:
+    // p_C = R p_R + T (m) → pinhole in mm → pixels (no distortion at the centre).
+    let p_r = nalgebra::Point3::new(3000.0, -100.0, 1200.0);
+    let px = v.project(&p_r).unwrap();
+    let m = &cam.model;
+    let pc: Vec<f64> = (0..3)
+        .map(|i| {
+            (0..3)
+                .map(|j| m.rotation[i][j] * p_r[j] / 1000.0)
+                .sum::<f64>()
+                + m.translation[i]
+        })
+        .collect();
+    let (xu, yu) = (m.f * pc[0] / pc[2], m.f * pc[1] / pc[2]);
+    // Undistort check: distorting then undistorting returns (xu, yu).
+    let d = v.pixel_to_distorted_sensor(&px);
+    let r2 = d.x * d.x + d.y * d.y;
+    assert!(
+        (d.x * (1.0 + m.kappa1 * r2) - xu).abs() < 1e-9,
+        "{} vs {xu}",
+        d.x
+    );
+    assert!((d.y * (1.0 + m.kappa1 * r2) - yu).abs() < 1e-9);
+    assert_eq!(TsaiCamera::from_vision(&v), *m);
+}
