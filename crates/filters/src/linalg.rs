@@ -75,7 +75,7 @@ pub(crate) fn fused_correction(
     blocks: &[DiagBlock],
     boundaries: &[usize],
 ) {
-    const TILE: usize = 32;
+    const TILE: usize = 64;
     const ROWS: usize = 128;
     let n = p.nrows();
     let m = w.ncols();
