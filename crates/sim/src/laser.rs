@@ -1,0 +1,145 @@
+//! The laser range finder: ray casting plus the error model of a SICK LMS-200-class sensor.
+//!
+//! For beam i at angle `a_i = −fov/2 + i·fov/(n−1)` in the laser frame, the true range
+//! `r_i` is the distance to the first wall along the ray from the laser's origin
+//! (`x_wl = x_wr ⊕ x_rl`). The measured range is, in order:
+//!
+//! 1. **mixed pixel**: the footprint's two edges (`a_i ± divergence/2`) are cast too; when
+//!    their ranges differ by more than `mixed_pixel_jump`, with probability
+//!    `mixed_pixel_probability` the beam returns `r = r_near + U(0,1) (r_far − r_near)`
+//!    (the averaging of two echoes, Adams & Probert 1996);
+//! 2. **spurious return**: with probability `spurious_probability`, `r = U(min_range, r_i)`;
+//! 3. **noise**: `r + N(0, σ²)` (σ = `range_sigma`), quantised to `range_resolution`;
+//! 4. **no return**: beyond `max_range` (or nothing hit) the scan holds `max_range`.
+
+use nalgebra::Vector2;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use cps_spmodel::Location;
+
+use crate::rng::gauss;
+use crate::scenario::LaserSpec;
+use crate::world::World;
+
+/// What happened to a beam (ground truth, not part of what a real sensor reports).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BeamKind {
+    /// True range plus Gaussian noise.
+    Normal,
+    /// A mixed pixel between two surfaces at a depth jump.
+    Mixed,
+    /// A spurious return short of the true range.
+    Spurious,
+    /// Nothing within range: the scan holds `max_range`.
+    NoReturn,
+}
+
+/// A simulated scan: what the sensor reports plus the ground truth behind each beam.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimScan {
+    /// Angle of the first beam in the laser frame (rad).
+    pub angle_min: f64,
+    /// Angle between beams (rad).
+    pub angle_increment: f64,
+    /// Largest range; a beam with this value had no return (m).
+    pub max_range: f64,
+    /// Measured ranges (m).
+    pub ranges: Vec<f64>,
+    /// True range along the beam's axis (m; `f64::INFINITY` when nothing is hit).
+    pub true_ranges: Vec<f64>,
+    /// What each beam is.
+    pub kinds: Vec<BeamKind>,
+}
+
+impl SimScan {
+    /// Angle of beam `i` in the laser frame (rad).
+    pub fn angle(&self, i: usize) -> f64 {
+        self.angle_min + i as f64 * self.angle_increment
+    }
+}
+
+/// Simulates one scan from the laser location `x_wl`, drawing noise from `rng`.
+pub fn simulate_scan(
+    world: &World,
+    spec: &LaserSpec,
+    x_wl: &Location,
+    rng: &mut ChaCha8Rng,
+) -> SimScan {
+    let n = spec.beams;
+    let fov = spec.fov_deg.to_radians();
+    let angle_min = -fov / 2.0;
+    let inc = fov / (n - 1).max(1) as f64;
+    let half_div = spec.beam_divergence_deg.to_radians() / 2.0;
+    let origin = x_wl.translation();
+    let far = spec.max_range * 1.5 + 1.0;
+    let cast = |a: f64| -> f64 {
+        let (s, c) = (x_wl.phi + a).sin_cos();
+        world
+            .cast(&origin, &Vector2::new(c, s), far)
+            .map_or(f64::INFINITY, |h| h.t)
+    };
+    let mut ranges = Vec::with_capacity(n);
+    let mut true_ranges = Vec::with_capacity(n);
+    let mut kinds = Vec::with_capacity(n);
+    for i in 0..n {
+        let a = angle_min + i as f64 * inc;
+        let r_true = cast(a);
+        // Draw the same number of variates for every beam (keeps streams aligned).
+        let u_mixed: f64 = rng.random();
+        let u_w: f64 = rng.random();
+        let u_spur: f64 = rng.random();
+        let u_spur_r: f64 = rng.random();
+        let g = gauss(rng);
+        let mut kind = BeamKind::Normal;
+        let mut r = r_true;
+        if half_div > 0.0 && spec.mixed_pixel_probability > 0.0 {
+            let (rl, rr) = (cast(a - half_div), cast(a + half_div));
+            let (near, far_r) = (rl.min(rr), rl.max(rr));
+            if near.is_finite()
+                && (far_r - near) > spec.mixed_pixel_jump
+                && u_mixed < spec.mixed_pixel_probability
+            {
+                let far_c = far_r.min(spec.max_range);
+                if far_c > near {
+                    r = near + u_w * (far_c - near);
+                    kind = BeamKind::Mixed;
+                }
+            }
+        }
+        if u_spur < spec.spurious_probability {
+            let hi = r_true.min(spec.max_range);
+            if hi > spec.min_range {
+                r = spec.min_range + u_spur_r * (hi - spec.min_range);
+                kind = BeamKind::Spurious;
+            }
+        }
+        let mut out = if r.is_finite() {
+            r + spec.range_sigma * g
+        } else {
+            f64::INFINITY
+        };
+        if out >= spec.max_range || !out.is_finite() {
+            out = spec.max_range;
+            kind = BeamKind::NoReturn;
+        } else {
+            out = out.max(0.0);
+            if spec.range_resolution > 0.0 {
+                out = (out / spec.range_resolution).round() * spec.range_resolution;
+            }
+        }
+        ranges.push(out);
+        true_ranges.push(r_true);
+        kinds.push(kind);
+    }
+    SimScan {
+        angle_min,
+        angle_increment: inc,
+        max_range: spec.max_range,
+        ranges,
+        true_ranges,
+        kinds,
+    }
+}

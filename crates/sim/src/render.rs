@@ -1,0 +1,436 @@
+//! Image formation: rendering the world as seen by a Tsai camera with a horizontal optical
+//! axis, then blur, sensor noise and 8-bit quantisation.
+//!
+//! # Method
+//! Every pixel back-projects (closed form, `cps_vision::camera::Camera::back_project`,
+//! κ1 included) to a ray `(a, b, 1)` in the camera frame; its *azimuth* is `θ = −atan a`
+//! (counter-clockwise from the optical axis) and its *slope* `s = −b / √(1 + a²)` (height
+//! gained per metre of horizontal distance). These depend on the camera only and are
+//! tabulated once per camera, at the pixels' column boundaries (azimuths) and row
+//! boundaries (slopes).
+//!
+//! Walls are vertical and span floor to ceiling, so what a ray hits depends on its azimuth
+//! alone: per image, the **visibility partition** of the azimuth range is computed exactly
+//! (the visible wall can change only at the azimuth of a wall endpoint; one ray per interval
+//! between consecutive endpoint azimuths names it). A pixel then covers the azimuth interval
+//! between its column boundaries; each visible wall in it contributes in proportion to the
+//! azimuth it spans (exact horizontal anti-aliasing: a vertical edge's column comes out with
+//! sub-pixel accuracy), and within it the fractions of wall, floor and ceiling follow from
+//! the slopes of the pixel's top and bottom boundaries at that distance.
+//!
+//! Shading is "wrapped" Lambertian, `albedo · (ambient + diffuse · (1 + n·l)/2)` with a
+//! directional light `l`, so each of the four wall orientations has its own shade and every
+//! corner shows an intensity step; a smooth value-noise texture (fixed in the world, so the
+//! same wall looks the same from every step), a dark baseboard, darker door leaves, a floor
+//! and a ceiling. Then a separable Gaussian blur and Gaussian noise.
+//!
+//! The blur is hand-written (separable, on `f32`, before quantisation) because it must act on
+//! the linear intensities and keep edges exactly where they are; `image`'s blur works on the
+//! quantised pixels.
+
+use image::GrayImage;
+use nalgebra::{Point2, Vector2};
+use rand_chacha::ChaCha8Rng;
+
+use cps_spmodel::{Location, normalize_angle};
+
+use crate::camera::SimCamera;
+use crate::rng::gauss;
+use crate::scenario::{RenderSpec, Surface};
+use crate::world::{World, intersect};
+
+/// Per-camera ray tables (see the module docs).
+#[derive(Debug, Clone)]
+pub struct RayTables {
+    w: usize,
+    h: usize,
+    /// Azimuth at column boundary i − ½ of row j: `az[j·(w+1) + i]`, decreasing in i.
+    az: Vec<f64>,
+    /// Slope at row boundary j − ½ of column i: `slope[j·w + i]`, decreasing in j.
+    slope: Vec<f64>,
+    /// Smallest and largest azimuth over the image.
+    az_min: f64,
+    az_max: f64,
+}
+
+impl RayTables {
+    /// Tabulates the rays of `camera`.
+    pub fn new(camera: &SimCamera) -> Self {
+        let (w, h) = (
+            camera.intrinsics.width as usize,
+            camera.intrinsics.height as usize,
+        );
+        let ray = |u: f64, v: f64| {
+            let d = camera.model.back_project(&Point2::new(u, v));
+            (d.x / d.z, d.y / d.z)
+        };
+        let mut az = Vec::with_capacity((w + 1) * h);
+        for j in 0..h {
+            for i in 0..=w {
+                let (a, _) = ray(i as f64 - 0.5, j as f64);
+                az.push(-a.atan());
+            }
+        }
+        let mut slope = Vec::with_capacity(w * (h + 1));
+        for j in 0..=h {
+            for i in 0..w {
+                let (a, b) = ray(i as f64, j as f64 - 0.5);
+                slope.push(-b / (1.0 + a * a).sqrt());
+            }
+        }
+        let az_min = az.iter().copied().fold(f64::INFINITY, f64::min);
+        let az_max = az.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Self {
+            w,
+            h,
+            az,
+            slope,
+            az_min,
+            az_max,
+        }
+    }
+
+    /// Horizontal field of view `[θ_min, θ_max]` (rad, relative to the optical axis).
+    pub fn azimuth_range(&self) -> (f64, f64) {
+        (self.az_min, self.az_max)
+    }
+}
+
+/// An interval of relative azimuth and the wall visible in it.
+#[derive(Debug, Clone, Copy)]
+struct Span {
+    a0: f64,
+    a1: f64,
+    wall: Option<usize>,
+}
+
+fn visibility_partition(
+    world: &World,
+    c: &Vector2<f64>,
+    heading: f64,
+    lo: f64,
+    hi: f64,
+) -> Vec<Span> {
+    let mut angles: Vec<f64> = Vec::with_capacity(world.edges.len() + 2);
+    angles.push(lo);
+    angles.push(hi);
+    for e in &world.edges {
+        let d = e.position - c;
+        if d.norm_squared() < 1e-18 {
+            continue;
+        }
+        let rel = normalize_angle(d.y.atan2(d.x) - heading);
+        if rel > lo && rel < hi {
+            angles.push(rel);
+        }
+    }
+    angles.sort_unstable_by(f64::total_cmp);
+    angles.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+    let mut spans: Vec<Span> = Vec::with_capacity(angles.len());
+    for pair in angles.windows(2) {
+        let (a0, a1) = (pair[0], pair[1]);
+        let mid = 0.5 * (a0 + a1);
+        let (s, co) = (heading + mid).sin_cos();
+        let wall = world.cast(c, &Vector2::new(co, s), 1e6).map(|h| h.wall);
+        match spans.last_mut() {
+            Some(last) if last.wall == wall => last.a1 = a1,
+            _ => spans.push(Span { a0, a1, wall }),
+        }
+    }
+    spans
+}
+
+/// Deterministic hash of lattice coordinates to [−1, 1].
+#[inline]
+fn hash(ix: i64, iy: i64, salt: u64) -> f64 {
+    let mut z = (ix as u64)
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add((iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F))
+        .wrapping_add(salt.wrapping_mul(0x1656_67B1_9E37_79F9));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// Smooth value noise in [−1, 1] (bilinear with smoothstep weights).
+#[inline]
+fn value_noise(x: f64, y: f64, salt: u64) -> f64 {
+    let (fx, fy) = (x.floor(), y.floor());
+    let (tx, ty) = (x - fx, y - fy);
+    let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
+    let (ix, iy) = (fx as i64, fy as i64);
+    let a = hash(ix, iy, salt);
+    let b = hash(ix + 1, iy, salt);
+    let c = hash(ix, iy + 1, salt);
+    let d = hash(ix + 1, iy + 1, salt);
+    let top = a + (b - a) * sx;
+    let bot = c + (d - c) * sx;
+    top + (bot - top) * sy
+}
+
+/// Two octaves of value noise, about [−1, 1].
+#[inline]
+fn texture(x: f64, y: f64, salt: u64) -> f64 {
+    0.65 * value_noise(x * 2.5, y * 2.5, salt) + 0.35 * value_noise(x * 9.0, y * 9.0, salt ^ 0x5A5A)
+}
+
+/// Shading of the world's surfaces.
+#[derive(Debug, Clone)]
+pub(crate) struct Shader {
+    spec: RenderSpec,
+    light: Vector2<f64>,
+    wall_height: f64,
+}
+
+impl Shader {
+    pub(crate) fn new(spec: &RenderSpec, wall_height: f64) -> Self {
+        let a = spec.light_azimuth_deg.to_radians();
+        Self {
+            spec: spec.clone(),
+            light: Vector2::new(a.cos(), a.sin()),
+            wall_height,
+        }
+    }
+
+    /// Intensity of wall `id` (normal `n`, material `surface`) at abscissa `s`, height `z`.
+    #[inline]
+    pub(crate) fn wall(
+        &self,
+        id: usize,
+        n: &Vector2<f64>,
+        surface: Surface,
+        s: f64,
+        z: f64,
+    ) -> f64 {
+        let sp = &self.spec;
+        let albedo = match surface {
+            Surface::Wall => sp.wall_albedo,
+            Surface::Door => sp.door_albedo,
+            Surface::Column => sp.column_albedo,
+        };
+        let light = sp.ambient + sp.diffuse * 0.5 * (1.0 + n.dot(&self.light));
+        let mut i = albedo * light;
+        // Per-wall variation of paint (±3 %), fixed by the wall's identity.
+        i *= 1.0 + 0.03 * hash(id as i64, 7, 11);
+        if sp.texture_amplitude > 0.0 {
+            i *= 1.0 + sp.texture_amplitude * texture(s, z, id as u64 + 1);
+        }
+        if z < 0.08 {
+            i *= 0.55; // baseboard
+        } else if surface == Surface::Door && z > 2.05 && z < self.wall_height {
+            i = sp.wall_albedo * light * 0.9; // panel above the door leaf
+        }
+        i
+    }
+
+    #[inline]
+    pub(crate) fn floor(&self, p: &Vector2<f64>) -> f64 {
+        let sp = &self.spec;
+        let mut i = sp.floor_albedo * (sp.ambient + 0.5 * sp.diffuse);
+        if sp.texture_amplitude > 0.0 {
+            i *= 1.0 + 2.0 * sp.texture_amplitude * texture(p.x, p.y, 0xF100);
+        }
+        i
+    }
+
+    #[inline]
+    pub(crate) fn ceiling(&self, p: &Vector2<f64>) -> f64 {
+        let sp = &self.spec;
+        let mut i = sp.ceiling_albedo * (sp.ambient + 0.3 * sp.diffuse);
+        if sp.texture_amplitude > 0.0 {
+            i *= 1.0 + sp.texture_amplitude * texture(p.x, p.y, 0xCE11);
+        }
+        i
+    }
+}
+
+fn overlap(a0: f64, a1: f64, b0: f64, b1: f64) -> f64 {
+    (a1.min(b1) - a0.max(b0)).max(0.0)
+}
+
+/// Renders the noise-free, unblurred intensities (0..1, row-major) of `camera` with the
+/// robot at `x_wr`.
+pub(crate) fn render_intensity(
+    world: &World,
+    shader: &Shader,
+    camera: &SimCamera,
+    tables: &RayTables,
+    x_wr: &Location,
+) -> Vec<f32> {
+    let x_wc = camera.x_wc(x_wr);
+    let c = x_wc.translation();
+    let heading = x_wc.phi;
+    let h_cam = camera.height;
+    let wall_h = world.wall_height;
+    let spans = visibility_partition(
+        world,
+        &c,
+        heading,
+        tables.az_min - 1e-6,
+        tables.az_max + 1e-6,
+    );
+    let (w, h) = (tables.w, tables.h);
+    let mut out = vec![0.0f32; w * h];
+    for j in 0..h {
+        let az_row = &tables.az[j * (w + 1)..(j + 1) * (w + 1)];
+        let s_top_row = &tables.slope[j * w..(j + 1) * w];
+        let s_bot_row = &tables.slope[(j + 1) * w..(j + 2) * w];
+        let row = &mut out[j * w..(j + 1) * w];
+        // spans are sorted by azimuth; columns go from large to small azimuth
+        for i in 0..w {
+            let (hi, lo) = (az_row[i], az_row[i + 1]);
+            let width = hi - lo;
+            let (s_top, s_bot) = (s_top_row[i], s_bot_row[i]);
+            let mut k = spans.partition_point(|sp| sp.a1 <= lo);
+            let mut acc = 0.0;
+            while k < spans.len() && spans[k].a0 < hi {
+                let sp = spans[k];
+                let p0 = sp.a0.max(lo);
+                let p1 = sp.a1.min(hi);
+                let frac = if width > 0.0 { (p1 - p0) / width } else { 1.0 };
+                if frac > 0.0 {
+                    let mid = 0.5 * (p0 + p1);
+                    let (sn, cs) = (heading + mid).sin_cos();
+                    let d = Vector2::new(cs, sn);
+                    acc +=
+                        frac * sample(world, shader, sp.wall, &c, &d, h_cam, wall_h, s_top, s_bot);
+                }
+                k += 1;
+            }
+            row[i] = acc as f32;
+        }
+    }
+    out
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn sample(
+    world: &World,
+    shader: &Shader,
+    wall: Option<usize>,
+    c: &Vector2<f64>,
+    d: &Vector2<f64>,
+    h_cam: f64,
+    wall_h: f64,
+    s_top: f64,
+    s_bot: f64,
+) -> f64 {
+    let hit = wall.and_then(|wi| {
+        let w = &world.walls[wi];
+        intersect(w, c, d).map(|(t, s)| (w, t, s))
+    });
+    let (dist, wall_part) = match hit {
+        Some((w, t, s)) => (t, Some((w, s))),
+        None => match world.cast(c, d, 1e6) {
+            Some(hh) => (hh.t, Some((&world.walls[hh.wall], hh.s))),
+            None => (1e6, None),
+        },
+    };
+    let z_top = h_cam + s_top * dist;
+    let z_bot = h_cam + s_bot * dist;
+    let span = (z_top - z_bot).max(1e-12);
+    let f_wall = overlap(z_bot, z_top, 0.0, wall_h) / span;
+    let f_floor = overlap(z_bot, z_top, f64::NEG_INFINITY, 0.0) / span;
+    let f_ceil = (1.0 - f_wall - f_floor).max(0.0);
+    let mut acc = 0.0;
+    if f_wall > 0.0 {
+        if let Some((w, s)) = wall_part {
+            let zm = 0.5 * (z_bot.max(0.0) + z_top.min(wall_h));
+            acc += f_wall * shader.wall(w.id, &w.normal, w.surface, s, zm);
+        } else {
+            acc += f_wall * 0.5;
+        }
+    }
+    let s_mid = 0.5 * (s_top + s_bot);
+    if f_floor > 0.0 {
+        let t = if s_mid < -1e-9 {
+            (h_cam / -s_mid).min(dist)
+        } else {
+            dist
+        };
+        acc += f_floor * shader.floor(&(c + d * t));
+    }
+    if f_ceil > 0.0 {
+        let t = if s_mid > 1e-9 {
+            ((wall_h - h_cam) / s_mid).min(dist)
+        } else {
+            dist
+        };
+        acc += f_ceil * shader.ceiling(&(c + d * t));
+    }
+    acc
+}
+
+/// Separable Gaussian blur of a row-major `w × h` buffer (edges clamped).
+pub(crate) fn blur(buf: &mut [f32], w: usize, h: usize, sigma: f64) {
+    if sigma <= 0.0 || w == 0 || h == 0 {
+        return;
+    }
+    let r = (3.0 * sigma).ceil() as isize;
+    let mut k: Vec<f32> = (-r..=r)
+        .map(|x| (-(x * x) as f64 / (2.0 * sigma * sigma)).exp() as f32)
+        .collect();
+    let sum: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= sum);
+    let mut tmp = vec![0.0f32; w * h];
+    for j in 0..h {
+        let row = &buf[j * w..(j + 1) * w];
+        for i in 0..w {
+            let mut a = 0.0;
+            for (t, kv) in k.iter().enumerate() {
+                let ii = (i as isize + t as isize - r).clamp(0, w as isize - 1) as usize;
+                a += kv * row[ii];
+            }
+            tmp[j * w + i] = a;
+        }
+    }
+    for j in 0..h {
+        for i in 0..w {
+            let mut a = 0.0;
+            for (t, kv) in k.iter().enumerate() {
+                let jj = (j as isize + t as isize - r).clamp(0, h as isize - 1) as usize;
+                a += kv * tmp[jj * w + i];
+            }
+            buf[j * w + i] = a;
+        }
+    }
+}
+
+/// Adds Gaussian noise of σ `noise_sigma` grey levels and quantises to 8 bits.
+pub(crate) fn to_gray(
+    buf: &[f32],
+    w: usize,
+    h: usize,
+    noise_sigma: f64,
+    rng: &mut ChaCha8Rng,
+) -> GrayImage {
+    let data: Vec<u8> = buf
+        .iter()
+        .map(|&v| {
+            let mut g = f64::from(v) * 255.0;
+            if noise_sigma > 0.0 {
+                g += noise_sigma * gauss(rng);
+            }
+            g.round().clamp(0.0, 255.0) as u8
+        })
+        .collect();
+    GrayImage::from_raw(w as u32, h as u32, data)
+        .unwrap_or_else(|| GrayImage::new(w as u32, h as u32))
+}
+
+/// Renders a complete 8-bit image: intensities, blur, noise.
+pub(crate) fn render_image(
+    world: &World,
+    shader: &Shader,
+    spec: &RenderSpec,
+    camera: &SimCamera,
+    tables: &RayTables,
+    x_wr: &Location,
+    rng: &mut ChaCha8Rng,
+) -> GrayImage {
+    let mut buf = render_intensity(world, shader, camera, tables, x_wr);
+    blur(&mut buf, tables.w, tables.h, spec.blur_sigma);
+    to_gray(&buf, tables.w, tables.h, spec.noise_sigma, rng)
+}
