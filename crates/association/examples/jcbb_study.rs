@@ -1,7 +1,9 @@
 //! JCBB against nearest neighbour and unique candidate on seeded SLAM scenes: how often
 //! each pairs every observation correctly, and JCBB's time (median, 95th percentile, worst)
 //! and node counts. Run with
-//! `cargo run --release -p cps-association --example jcbb_study [scenes]`.
+//! `cargo run --release -p cps-association --example jcbb_study [scenes]`
+//! (`SIGMA_PHI_DEG=1` changes the robot's heading σ; `ORDER=given|fewest` the level order;
+//! `MAX_NODES=n` the node budget).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 #[path = "../benches/common/scene.rs"]
@@ -10,8 +12,8 @@ mod scene;
 use std::time::Instant;
 
 use cps_association::{
-    ChiSquareGate, CompatibilityMatrix, JcbbOptions, UniqueCandidateOptions, jcbb,
-    nearest_neighbour, unique_candidate,
+    ChiSquareGate, CompatibilityMatrix, JcbbOptions, ObservationOrder, Relinearized,
+    UniqueCandidateOptions, jcbb, nearest_neighbour, unique_candidate,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -27,7 +29,15 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
     let gate = ChiSquareGate::default();
-    let opts = JcbbOptions::default();
+    let mut opts = JcbbOptions::default();
+    match std::env::var("ORDER").as_deref() {
+        Ok("given") => opts.order = ObservationOrder::Given,
+        Ok("fewest") => opts.order = ObservationOrder::FewestCandidatesFirst,
+        _ => {}
+    }
+    if let Some(n) = std::env::var("MAX_NODES").ok().and_then(|s| s.parse().ok()) {
+        opts.max_nodes = Some(n);
+    }
     println!(
         "| scene | strategy | all pairings right | pairings right | time median / p95 / max (ms) | nodes median / max | budget hit |"
     );
@@ -44,6 +54,12 @@ fn main() {
         let mut spec = scene::SceneSpec::new(n_obs, n_feat);
         spec.num_clutter = clutter;
         spec.twin_fraction = twins;
+        if let Some(deg) = std::env::var("SIGMA_PHI_DEG")
+            .ok()
+            .and_then(|s| s.parse::<f64>().ok())
+        {
+            spec.sigma_phi = deg.to_radians();
+        }
         let name = format!(
             "{n_obs}×{n_feat}{}{}",
             if clutter > 0 {
@@ -54,7 +70,8 @@ fn main() {
             if twins > 0.0 { " twins 50 %" } else { "" }
         );
         let (mut ok, mut right, mut times, mut nodes, mut hit) =
-            ([0usize; 3], [0usize; 3], Vec::new(), Vec::new(), 0);
+            ([0usize; 4], [0usize; 4], Vec::new(), Vec::new(), 0);
+        let (mut times2, mut hit2) = (Vec::new(), 0);
         let total = runs * (n_obs + clutter);
         for _ in 0..runs {
             let s = scene::generate(&spec, &mut rng);
@@ -67,7 +84,20 @@ fn main() {
             let nn = nearest_neighbour(&compat, &s.p, &gate).unwrap();
             let uc =
                 unique_candidate(&compat, &s.p, &gate, UniqueCandidateOptions::default()).unwrap();
-            for (k, h) in [&jc.hypothesis, &nn, &uc].into_iter().enumerate() {
+            // Second pass, linearised at the state corrected by the first hypothesis.
+            let t1 = Instant::now();
+            let delta = compat
+                .state_correction(&s.p, &jc.hypothesis.pairs())
+                .unwrap();
+            let relin = Relinearized::new(s.model.shifted(&delta).unwrap(), delta).unwrap();
+            let compat2 = CompatibilityMatrix::compute(&relin, &s.p, &gate).unwrap();
+            let jc2 = jcbb(&compat2, &s.p, &gate, &opts).unwrap();
+            times2.push(times.last().copied().unwrap_or(0.0) + t1.elapsed().as_secs_f64() * 1e3);
+            hit2 += usize::from(!jc2.is_complete());
+            for (k, h) in [&jc.hypothesis, &nn, &uc, &jc2.hypothesis]
+                .into_iter()
+                .enumerate()
+            {
                 let (r, all) = scene::score(&h.pairing, &s.truth);
                 right[k] += r;
                 ok[k] += usize::from(all);
@@ -79,12 +109,22 @@ fn main() {
             percentile(&mut times, 1.0),
         );
         let (nm, nmax) = (percentile(&mut nodes, 0.5), percentile(&mut nodes, 1.0));
-        for (k, label) in ["JCBB", "nearest neighbour", "unique candidate (1 state)"]
-            .iter()
-            .enumerate()
-        {
+        let (t2m, t295, t2max) = (
+            percentile(&mut times2, 0.5),
+            percentile(&mut times2, 0.95),
+            percentile(&mut times2, 1.0),
+        );
+        let labels = [
+            "JCBB",
+            "nearest neighbour",
+            "unique candidate (1 state)",
+            "JCBB, then JCBB relinearised",
+        ];
+        for (k, label) in labels.iter().enumerate() {
             let timing = if k == 0 {
                 format!("{tm:.3} / {t95:.3} / {tmax:.3} | {nm:.0} / {nmax:.0} | {hit}/{runs}")
+            } else if k == 3 {
+                format!("{t2m:.3} / {t295:.3} / {t2max:.3} | | {hit2}/{runs}")
             } else {
                 "| |".to_string()
             };

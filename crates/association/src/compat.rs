@@ -260,14 +260,13 @@ impl CompatibilityMatrix {
         self.candidate(i, j).is_some()
     }
 
-    /// The joint Mahalanobis distance `D²_ℋ` and dimension of a set of individually
-    /// compatible pairings (see the module docs), with the stored linearisations.
-    ///
-    /// # Errors
-    /// [`AssocError::InvalidPairing`] if a pairing is not in the matrix or a feature or
-    /// observation repeats; [`AssocError::Singular`] if `S_ℋ` is not positive definite;
-    /// [`AssocError::DimensionMismatch`] if P is not the matrix's state size.
-    pub fn joint_d2(&self, p: &DMatrix<f64>, pairs: &[(usize, usize)]) -> Result<(f64, usize)> {
+    /// The stacked innovation `f_ℋ`, its covariance `S_ℋ` and the candidates of a set of
+    /// individually compatible pairings.
+    fn joint_system(
+        &self,
+        p: &DMatrix<f64>,
+        pairs: &[(usize, usize)],
+    ) -> Result<(DVector<f64>, DMatrix<f64>, Vec<&Candidate>)> {
         if p.nrows() != self.state_dim || p.ncols() != self.state_dim {
             return Err(AssocError::DimensionMismatch {
                 what: "state covariance",
@@ -289,34 +288,123 @@ impl CompatibilityMatrix {
                 feature: j,
                 reason: "not individually compatible",
             })?;
-            cands.push((i, c));
+            cands.push(c);
         }
-        let dim: usize = cands.iter().map(|(_, c)| c.lin.dim()).sum();
-        if dim == 0 {
-            return Ok((0.0, 0));
-        }
+        let dim: usize = cands.iter().map(|c| c.lin.dim()).sum();
         let mut f = DVector::zeros(dim);
         let mut s = DMatrix::zeros(dim, dim);
         let mut oa = 0;
-        for (ka, (_, a)) in cands.iter().enumerate() {
+        for (ka, a) in cands.iter().enumerate() {
             let ma = a.lin.dim();
             f.rows_mut(oa, ma).copy_from(&a.lin.f);
             s.view_mut((oa, oa), (ma, ma)).copy_from(&a.s);
             let mut ob = oa + ma;
-            for (_, b) in cands.iter().skip(ka + 1) {
+            let mut x = Vec::new();
+            for b in cands.iter().skip(ka + 1) {
                 let mb = b.lin.dim();
-                let x = state_cross_covariance(&a.lin, &b.lin, p);
-                s.view_mut((oa, ob), (ma, mb)).copy_from(&x);
-                s.view_mut((ob, oa), (mb, ma)).copy_from(&x.transpose());
+                x.clear();
+                x.resize(ma * mb, 0.0);
+                cross_into(a, b, p, &mut x, mb);
+                for r in 0..ma {
+                    for q in 0..mb {
+                        s[(oa + r, ob + q)] = x[r * mb + q];
+                        s[(ob + q, oa + r)] = x[r * mb + q];
+                    }
+                }
                 ob += mb;
             }
             oa += ma;
         }
-        let (i0, c0) = cands[0];
+        Ok((f, s, cands))
+    }
+
+    /// The joint Mahalanobis distance `D²_ℋ` and dimension of a set of individually
+    /// compatible pairings (see the module docs), with the stored linearisations.
+    ///
+    /// # Errors
+    /// [`AssocError::InvalidPairing`] if a pairing is not in the matrix or a feature or
+    /// observation repeats; [`AssocError::Singular`] if `S_ℋ` is not positive definite;
+    /// [`AssocError::DimensionMismatch`] if P is not the matrix's state size.
+    pub fn joint_d2(&self, p: &DMatrix<f64>, pairs: &[(usize, usize)]) -> Result<(f64, usize)> {
+        let (f, s, _) = self.joint_system(p, pairs)?;
+        if f.is_empty() {
+            return Ok((0.0, 0));
+        }
+        let (i0, j0) = pairs[0];
         let chol = Cholesky::new(s).ok_or(AssocError::Singular {
             observation: i0,
-            feature: c0.feature,
+            feature: j0,
         })?;
-        Ok((f.dot(&chol.solve(&f)), dim))
+        Ok((f.dot(&chol.solve(&f)), f.len()))
+    }
+
+    /// The Kalman correction of the state mean that the pairings imply,
+    /// `δ = −P H_ℋᵀ S_ℋ⁻¹ f_ℋ` (n-vector, in the state's perturbation coordinates): the
+    /// linearisation point for [`crate::Relinearized`], or the update an EKF would apply.
+    /// Costs `O(n · dim ℋ · w)`; P is not changed.
+    ///
+    /// # Errors
+    /// As [`CompatibilityMatrix::joint_d2`].
+    pub fn state_correction(
+        &self,
+        p: &DMatrix<f64>,
+        pairs: &[(usize, usize)],
+    ) -> Result<DVector<f64>> {
+        let (f, s, cands) = self.joint_system(p, pairs)?;
+        let n = self.state_dim;
+        if f.is_empty() {
+            return Ok(DVector::zeros(n));
+        }
+        let (i0, j0) = pairs[0];
+        let chol = Cholesky::new(s).ok_or(AssocError::Singular {
+            observation: i0,
+            feature: j0,
+        })?;
+        let u = chol.solve(&f);
+        // δ = −Σ_pairings Σ_blocks P[:, block] H_bᵀ u_pairing.
+        let mut delta = DVector::zeros(n);
+        let mut o = 0;
+        for c in cands {
+            let m = c.lin.dim();
+            let uc = u.rows(o, m);
+            for b in &c.lin.h {
+                let v = b.block.transpose() * uc; // width
+                delta -= p.columns(b.offset, b.width()) * v;
+            }
+            o += m;
+        }
+        Ok(delta)
+    }
+}
+
+/// `out += H_a P H_bᵀ` (row-major `m_a × m_b`, row length `mb`), without allocating.
+pub(crate) fn cross_into(
+    a: &Candidate,
+    b: &Candidate,
+    p: &DMatrix<f64>,
+    out: &mut [f64],
+    mb: usize,
+) {
+    let ma = a.lin.dim();
+    for ba in &a.lin.h {
+        let ha = ba.block.as_slice(); // column-major ma × wa
+        let wa = ba.width();
+        for bb in &b.lin.h {
+            let hb = bb.block.as_slice(); // column-major mb × wb
+            let wb = bb.width();
+            for r in 0..ma {
+                for l in 0..wb {
+                    let mut t = 0.0;
+                    for k in 0..wa {
+                        t += ha[r + k * ma] * p[(ba.offset + k, bb.offset + l)];
+                    }
+                    if t != 0.0 {
+                        for q in 0..mb {
+                            out[r * mb + q] += t * hb[q + l * mb];
+                        }
+                    }
+                }
+            }
+        }
     }
 }

@@ -167,6 +167,35 @@ impl EntityModel {
         self
     }
 
+    /// The same scene at the state `x̂ ⊕ δ`: the robot at `x̂_WR ⊕ d_R` and every feature
+    /// in the state at `x̂_WG ⊕ B_Gᵀ p_G` (the linearisation point for
+    /// [`crate::Relinearized`]).
+    ///
+    /// # Errors
+    /// [`AssocError::DimensionMismatch`] if `delta` is not of dimension `state_dim`.
+    pub fn shifted(&self, delta: &nalgebra::DVector<f64>) -> Result<EntityModel> {
+        if delta.len() != self.state_dim {
+            return Err(AssocError::DimensionMismatch {
+                what: "state correction",
+                expected: self.state_dim,
+                found: delta.len(),
+            });
+        }
+        let mut out = self.clone();
+        if let Some(r0) = self.robot_offset {
+            let d = Location::new(delta[r0], delta[r0 + 1], delta[r0 + 2]);
+            out.x_wr = self.x_wr.compose(&d);
+        }
+        for f in &mut out.features {
+            if let Some(g0) = f.offset {
+                let k = f.entity.kind;
+                let d = UncertainLocation::differential(k, &delta.rows(g0, k.dof()).into_owned());
+                f.entity.loc = f.entity.loc.compose(&d);
+            }
+        }
+        Ok(out)
+    }
+
     /// The SPmodel pairing of observation i with feature j (unlinearised form), or `None`
     /// for kinds that do not pair.
     ///

@@ -30,6 +30,7 @@ use std::time::{Duration, Instant};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
+use crate::compat::cross_into;
 use crate::{AssocError, Candidate, ChiSquareGate, CompatibilityMatrix, Hypothesis, Result};
 
 /// In which order the observations become levels of the interpretation tree.
@@ -37,17 +38,25 @@ use crate::{AssocError, Candidate, ChiSquareGate, CompatibilityMatrix, Hypothesi
 pub enum ObservationOrder {
     /// By observation index.
     Given,
-    /// Fewest individually compatible features first (ties by index): unambiguous
-    /// pairings pin the robot early, which shrinks the conditional gates of the rest.
-    #[default]
+    /// Fewest individually compatible features first (ties by index), fixed for the
+    /// whole search.
     FewestCandidatesFirst,
+    /// At each node, the open observation with the fewest candidates still jointly
+    /// compatible with the node's hypothesis (a dynamic "most constrained first" order:
+    /// unambiguous pairings pin the robot early and the conditional gates of the rest
+    /// shrink).
+    #[default]
+    Dynamic,
 }
 
 /// Budget and options of the search.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct JcbbOptions {
-    /// Maximum number of interpretation-tree nodes (candidate evaluations and `*`
-    /// branches); `None` for no limit. Default 200 000 (≈ 0.1–0.5 s).
+    /// Maximum number of interpretation-tree nodes (pairings pushed and `*` branches);
+    /// `None` for no limit. Default 5 000: at most ≈ 40 ms for 20 × 50 and ≈ 50 ms for
+    /// 30 × 200 on the development machine, where complete searches need a median of
+    /// 20–110 nodes; in the benchmark scenes a larger budget did not pair better (see
+    /// docs/performance.md).
     pub max_nodes: Option<u64>,
     /// Wall-clock budget; `None` for no limit (default).
     pub max_time: Option<Duration>,
@@ -58,7 +67,7 @@ pub struct JcbbOptions {
 impl Default for JcbbOptions {
     fn default() -> Self {
         Self {
-            max_nodes: Some(200_000),
+            max_nodes: Some(5_000),
             max_time: None,
             order: ObservationOrder::default(),
         }
@@ -162,37 +171,53 @@ pub fn jcbb(
     })
 }
 
-/// Per-level scratch, kept across nodes so that the search does not allocate once warm.
-#[derive(Default)]
-struct LevelScratch {
-    /// (D² after adding, candidate, start of its rows in `rows`).
-    entries: Vec<(f64, usize, usize)>,
-    /// For each evaluated candidate: its m new rows of L (each `dim + m` long), then `z_c`.
-    rows: Vec<f64>,
-    /// `S_ℋc`, then W in place (dim × m, row-major).
-    cross: Vec<f64>,
-    /// Schur complement / its factor (m × m) and the right-hand side (m).
-    small: Vec<f64>,
-    rhs: Vec<f64>,
-}
-
+/// The search state. Besides the Cholesky factor of the current hypothesis, every
+/// candidate c of the levels still open keeps its *conditional* quantities given the
+/// current hypothesis ℋ — `W_c = L_ℋ⁻¹ S_ℋc`, `S_c|ℋ = S_c − W_cᵀW_c`,
+/// `y_c = f_c − W_cᵀ z_ℋ` and `D²_{ℋ∪c}` — updated by `O(m_a · dim ℋ · m_c)` when a
+/// pairing a is added and restored from an undo log on backtracking.
 struct Search<'a> {
     p: &'a DMatrix<f64>,
     cands: Vec<&'a Candidate>,
     cand_obs: Vec<usize>,
     levels: Vec<Vec<usize>>,
+    level_maxm: Vec<usize>,
+    static_order: Option<Vec<usize>>,
     thr: Vec<f64>,
     stride: usize,
     l: Vec<f64>,
     z: Vec<f64>,
+    // Per-candidate conditional state (flat, with offsets).
+    m_of: Vec<usize>,
+    w_off: Vec<usize>,
+    s_off: Vec<usize>,
+    y_off: Vec<usize>,
+    w: Vec<f64>,
+    s: Vec<f64>,
+    y: Vec<f64>,
+    d2c: Vec<f64>,
+    dead: Vec<bool>,
+    level_done: Vec<bool>,
+    feat_used: Vec<bool>,
+    /// Σ of the largest constraint dimension of the open levels.
+    rem_dim: usize,
     /// (candidate, its first row in L).
     path: Vec<(usize, usize)>,
-    feat_used: Vec<bool>,
+    d2_stack: Vec<f64>,
     dim: usize,
     d2: f64,
+    // Undo log: (candidate, start in `undo_vals`), values, killed candidates, and the
+    // log positions at each pushed pairing.
+    undo_idx: Vec<(usize, usize)>,
+    undo_vals: Vec<f64>,
+    kill_log: Vec<usize>,
+    marks: Vec<(usize, usize, usize)>,
+    children: Vec<Vec<(f64, usize)>>,
+    tmp: Vec<f64>,
+    zbuf: Vec<f64>,
+    cross: Vec<f64>,
     best: Vec<usize>,
     best_d2: f64,
-    scratch: Vec<LevelScratch>,
     nodes: u64,
     max_nodes: u64,
     deadline: Option<Instant>,
@@ -208,7 +233,7 @@ impl<'a> Search<'a> {
     ) -> Self {
         let mut cands = Vec::new();
         let mut cand_obs = Vec::new();
-        let mut levels: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut levels: Vec<Vec<usize>> = Vec::new();
         for (i, cs) in compat.candidates.iter().enumerate() {
             if cs.is_empty() {
                 continue;
@@ -219,34 +244,80 @@ impl<'a> Search<'a> {
                 cands.push(c);
                 cand_obs.push(i);
             }
-            levels.push((i, idx));
+            levels.push(idx);
         }
-        if options.order == ObservationOrder::FewestCandidatesFirst {
-            levels.sort_by_key(|(i, c)| (c.len(), *i));
-        }
-        let levels: Vec<Vec<usize>> = levels.into_iter().map(|(_, c)| c).collect();
-        let stride: usize = levels
+        let static_order = match options.order {
+            ObservationOrder::Given => Some((0..levels.len()).collect()),
+            ObservationOrder::FewestCandidatesFirst => {
+                let mut o: Vec<usize> = (0..levels.len()).collect();
+                o.sort_by_key(|&k| (levels[k].len(), k));
+                Some(o)
+            }
+            ObservationOrder::Dynamic => None,
+        };
+        let m_of: Vec<usize> = cands.iter().map(|c| c.lin.dim()).collect();
+        let level_maxm: Vec<usize> = levels
             .iter()
-            .map(|l| l.iter().map(|&c| cands[c].lin.dim()).max().unwrap_or(0))
-            .sum();
+            .map(|l| l.iter().map(|&c| m_of[c]).max().unwrap_or(0))
+            .collect();
+        let stride: usize = level_maxm.iter().sum();
         let thr = (0..=stride).map(|d| gate.threshold(d)).collect();
-        let scratch = (0..levels.len()).map(|_| LevelScratch::default()).collect();
+        let (mut w_off, mut s_off, mut y_off) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut s, mut y) = (Vec::new(), Vec::new());
+        let mut nw = 0;
+        for (c, cand) in cands.iter().enumerate() {
+            let m = m_of[c];
+            w_off.push(nw);
+            nw += stride * m;
+            s_off.push(s.len());
+            for r in 0..m {
+                for q in 0..m {
+                    s.push(cand.s[(r, q)]);
+                }
+            }
+            y_off.push(y.len());
+            y.extend(cand.lin.f.iter().copied());
+        }
+        let d2c = cands.iter().map(|c| c.d2).collect();
+        let nl = levels.len();
+        let nc = cands.len();
         Self {
             p,
-            cands,
             cand_obs,
+            m_of,
+            w_off,
+            s_off,
+            y_off,
+            w: vec![0.0; nw],
+            s,
+            y,
+            d2c,
+            dead: vec![false; nc],
+            level_done: vec![false; nl],
+            feat_used: vec![false; compat.num_features],
+            rem_dim: stride,
             levels,
+            level_maxm,
+            static_order,
             thr,
             stride,
             l: vec![0.0; stride * stride],
             z: vec![0.0; stride],
             path: Vec::new(),
-            feat_used: vec![false; compat.num_features],
+            d2_stack: Vec::new(),
             dim: 0,
             d2: 0.0,
+            undo_idx: Vec::new(),
+            undo_vals: Vec::new(),
+            kill_log: Vec::new(),
+            marks: Vec::new(),
+            children: (0..=nl).map(|_| Vec::new()).collect(),
+            tmp: Vec::new(),
+            zbuf: Vec::new(),
+            cross: Vec::new(),
+            cands,
             best: Vec::new(),
             best_d2: 0.0,
-            scratch,
             nodes: 0,
             max_nodes: options.max_nodes.unwrap_or(u64::MAX),
             deadline: options.max_time.map(|t| Instant::now() + t),
@@ -271,195 +342,350 @@ impl<'a> Search<'a> {
             self.stopped = Some(Termination::NodeBudget);
             return false;
         }
-        if self.nodes.is_multiple_of(128) && self.deadline.is_some_and(|d| Instant::now() >= d) {
+        if self.nodes.is_multiple_of(64) && self.deadline.is_some_and(|d| Instant::now() >= d) {
             self.stopped = Some(Termination::TimeBudget);
             return false;
         }
         true
     }
 
-    fn visit(&mut self, level: usize) {
+    fn available(&self, c: usize) -> bool {
+        !self.dead[c] && !self.feat_used[self.cands[c].feature]
+    }
+
+    fn viable(&self, c: usize) -> bool {
+        self.available(c) && self.d2c[c] <= self.thr[self.dim + self.m_of[c]]
+    }
+
+    fn visit(&mut self, depth: usize) {
         if self.stopped.is_some() {
             return;
         }
-        if level == self.levels.len() {
-            if self.can_improve(self.path.len(), self.d2) {
+        let paired = self.path.len();
+        // Scan the open levels: how many can still be paired (bound), and which to branch on.
+        let mut bound_levels = 0;
+        let mut any_viable = false;
+        let mut chosen: Option<(usize, usize)> = None; // (viable count, level)
+        for k in 0..self.levels.len() {
+            if self.level_done[k] {
+                continue;
+            }
+            let (mut alive, mut viable) = (false, 0usize);
+            for &c in &self.levels[k] {
+                if self.available(c) {
+                    alive = true;
+                    if self.viable(c) {
+                        viable += 1;
+                    }
+                }
+            }
+            bound_levels += usize::from(alive);
+            any_viable |= viable > 0;
+            if self.static_order.is_none() && viable > 0 && chosen.is_none_or(|(v, _)| viable < v) {
+                chosen = Some((viable, k));
+            }
+        }
+        if !self.can_improve(paired + bound_levels, self.d2) {
+            return;
+        }
+        if !any_viable {
+            // Leaf: nothing more can be paired on this branch.
+            if self.can_improve(paired, self.d2) {
                 self.best.clear();
                 self.best.extend(self.path.iter().map(|&(c, _)| c));
                 self.best_d2 = self.d2;
             }
             return;
         }
-        let paired = self.path.len();
-        let rem_after = self.levels.len() - level - 1;
-        if self.can_improve(paired + 1 + rem_after, self.d2) {
-            let mut sc = std::mem::take(&mut self.scratch[level]);
-            sc.entries.clear();
-            sc.rows.clear();
-            for k in 0..self.levels[level].len() {
-                let c = self.levels[level][k];
-                if self.feat_used[self.cands[c].feature] {
-                    continue;
-                }
-                if !self.tick() {
-                    break;
-                }
-                let start = sc.rows.len();
-                if let Some(d2) = self.evaluate(c, &mut sc) {
-                    sc.entries.push((d2, c, start));
-                } else {
-                    sc.rows.truncate(start);
-                }
+        let k = match &self.static_order {
+            Some(order) => match order.iter().copied().find(|&k| !self.level_done[k]) {
+                Some(k) => k,
+                None => return,
+            },
+            None => match chosen {
+                Some((_, k)) => k,
+                None => return,
+            },
+        };
+        let k_alive = self.levels[k].iter().any(|&c| self.available(c));
+        let bound_rest = bound_levels - usize::from(k_alive);
+        let mut children = std::mem::take(&mut self.children[depth]);
+        children.clear();
+        for &c in &self.levels[k] {
+            if self.viable(c) {
+                children.push((self.d2c[c], c));
             }
-            sc.entries.sort_by(|a, b| a.0.total_cmp(&b.0));
-            for e in 0..sc.entries.len() {
-                let (d2_new, c, start) = sc.entries[e];
-                if self.stopped.is_some() || !self.can_improve(paired + 1 + rem_after, d2_new) {
-                    break;
-                }
-                let m = self.cands[c].lin.dim();
-                let (dim0, d2_0) = (self.dim, self.d2);
-                let w = dim0 + m;
-                for q in 0..m {
-                    let src = &sc.rows[start + q * w..start + (q + 1) * w];
-                    let row = (dim0 + q) * self.stride;
-                    self.l[row..row + w].copy_from_slice(src);
-                }
-                let zs = start + m * w;
-                self.z[dim0..dim0 + m].copy_from_slice(&sc.rows[zs..zs + m]);
-                self.path.push((c, dim0));
-                self.feat_used[self.cands[c].feature] = true;
-                self.dim = w;
-                self.d2 = d2_new;
-                self.visit(level + 1);
-                self.path.pop();
-                self.feat_used[self.cands[c].feature] = false;
-                self.dim = dim0;
-                self.d2 = d2_0;
+        }
+        children.sort_by(|a, b| a.0.total_cmp(&b.0));
+        self.level_done[k] = true;
+        self.rem_dim -= self.level_maxm[k];
+        for &(d2_new, c) in &children {
+            if self.stopped.is_some() || !self.can_improve(paired + 1 + bound_rest, d2_new) {
+                break;
             }
-            self.scratch[level] = sc;
+            if !self.tick() {
+                break;
+            }
+            if self.push(c) {
+                self.visit(depth + 1);
+                self.pop();
+            }
         }
-        if self.can_improve(paired + rem_after, self.d2) && self.tick() {
-            self.visit(level + 1);
+        self.children[depth] = children;
+        if self.can_improve(paired + bound_rest, self.d2) && self.tick() {
+            self.visit(depth + 1);
         }
+        self.level_done[k] = false;
+        self.rem_dim += self.level_maxm[k];
     }
 
-    /// Joint D² of the current hypothesis plus candidate c, if jointly compatible; its new
-    /// rows of L and z are appended to `sc.rows`.
-    fn evaluate(&self, c: usize, sc: &mut LevelScratch) -> Option<f64> {
-        let cand = self.cands[c];
-        let m = cand.lin.dim();
-        let dim = self.dim;
+    /// Adds candidate a to the hypothesis and updates the open candidates; false (and no
+    /// change) if its conditional covariance is not positive definite.
+    fn push(&mut self, a: usize) -> bool {
+        let ma = self.m_of[a];
+        let dim0 = self.dim;
         let st = self.stride;
-        // S_ℋc, row-major dim × m.
-        sc.cross.clear();
-        sc.cross.resize(dim * m, 0.0);
-        for &(a, oa) in &self.path {
-            let ma = self.cands[a].lin.dim();
-            cross_into(
-                self.cands[a],
-                cand,
-                self.p,
-                &mut sc.cross[oa * m..(oa + ma) * m],
-                m,
-            );
+        // L22 = chol(S_a|ℋ) into tmp.
+        self.tmp.clear();
+        let so = self.s_off[a];
+        self.tmp.extend_from_slice(&self.s[so..so + ma * ma]);
+        if !chol_in_place(&mut self.tmp, ma) {
+            return false;
         }
-        // W = L⁻¹ S_ℋc (forward substitution, in place).
-        for r in 0..dim {
-            let lr = &self.l[r * st..r * st + r + 1];
-            for q in 0..m {
-                let mut v = sc.cross[r * m + q];
-                for (k, &lrk) in lr[..r].iter().enumerate() {
-                    v -= lrk * sc.cross[k * m + q];
-                }
-                sc.cross[r * m + q] = v / lr[r];
-            }
-        }
-        // Schur complement S_c − WᵀW, factorised in place (lower, row-major).
-        sc.small.clear();
-        sc.small.resize(m * m, 0.0);
-        for q1 in 0..m {
-            for q2 in 0..=q1 {
-                let mut v = cand.s[(q1, q2)];
-                for r in 0..dim {
-                    v -= sc.cross[r * m + q1] * sc.cross[r * m + q2];
-                }
-                sc.small[q1 * m + q2] = v;
-            }
-        }
-        for j in 0..m {
-            let mut d = sc.small[j * m + j];
-            for k in 0..j {
-                d -= sc.small[j * m + k] * sc.small[j * m + k];
-            }
-            if !(d > 0.0 && d.is_finite()) {
-                return None;
-            }
-            let d = d.sqrt();
-            sc.small[j * m + j] = d;
-            for i in (j + 1)..m {
-                let mut v = sc.small[i * m + j];
-                for k in 0..j {
-                    v -= sc.small[i * m + k] * sc.small[j * m + k];
-                }
-                sc.small[i * m + j] = v / d;
-            }
-        }
-        // z_c = L_c⁻¹ (f_c − Wᵀ z_ℋ).
-        sc.rhs.clear();
+        // New rows of L: [W_aᵀ, L22], and z_a = L22⁻¹ y_a.
+        let wo = self.w_off[a];
+        let yo = self.y_off[a];
         let mut inc = 0.0;
-        for q in 0..m {
-            let mut v = cand.lin.f[q];
-            for r in 0..dim {
-                v -= sc.cross[r * m + q] * self.z[r];
+        for q in 0..ma {
+            let row = (dim0 + q) * st;
+            for r in 0..dim0 {
+                self.l[row + r] = self.w[wo + r * ma + q];
             }
+            for k in 0..=q {
+                self.l[row + dim0 + k] = self.tmp[q * ma + k];
+            }
+            let mut v = self.y[yo + q];
             for k in 0..q {
-                v -= sc.small[q * m + k] * sc.rhs[k];
+                v -= self.tmp[q * ma + k] * self.z[dim0 + k];
             }
-            let zq = v / sc.small[q * m + q];
+            let zq = v / self.tmp[q * ma + q];
+            self.z[dim0 + q] = zq;
             inc += zq * zq;
-            sc.rhs.push(zq);
         }
-        let d2 = self.d2 + inc;
-        if d2.is_nan() || d2 > self.thr[dim + m] {
-            return None;
-        }
-        // New rows of L: [Wᵀ row q, L_c row q (lower part, zero-padded)], then `z_c`.
-        for q in 0..m {
-            for r in 0..dim {
-                sc.rows.push(sc.cross[r * m + q]);
+        self.marks.push((
+            self.undo_idx.len(),
+            self.undo_vals.len(),
+            self.kill_log.len(),
+        ));
+        let feature = self.cands[a].feature;
+        self.feat_used[feature] = true;
+        self.path.push((a, dim0));
+        self.d2_stack.push(self.d2);
+        self.dim = dim0 + ma;
+        self.d2 += inc;
+        let t_look = self.thr[(self.dim + self.rem_dim).min(st)];
+        // Update every available candidate of the open levels.
+        for k in 0..self.levels.len() {
+            if self.level_done[k] {
+                continue;
             }
-            for k in 0..m {
-                sc.rows.push(if k <= q { sc.small[q * m + k] } else { 0.0 });
+            for idx in 0..self.levels[k].len() {
+                let c = self.levels[k][idx];
+                if !self.available(c) {
+                    continue;
+                }
+                self.update_candidate(a, c, dim0);
+                if self.d2c[c] > t_look {
+                    self.dead[c] = true;
+                    self.kill_log.push(c);
+                }
             }
         }
-        sc.rows.extend_from_slice(&sc.rhs);
-        Some(d2)
+        true
+    }
+
+    /// Conditions candidate c on the pairing a just added (rows `dim0..dim0+m_a` of L).
+    fn update_candidate(&mut self, a: usize, c: usize, dim0: usize) {
+        let (ma, mc, st) = (self.m_of[a], self.m_of[c], self.stride);
+        let (wo, so, yo) = (self.w_off[c], self.s_off[c], self.y_off[c]);
+        // Log the old conditional state.
+        self.undo_idx.push((c, self.undo_vals.len()));
+        self.undo_vals.extend_from_slice(&self.s[so..so + mc * mc]);
+        self.undo_vals.extend_from_slice(&self.y[yo..yo + mc]);
+        self.undo_vals.push(self.d2c[c]);
+        // S_ac (ma × mc).
+        self.cross.clear();
+        self.cross.resize(ma * mc, 0.0);
+        cross_into(self.cands[a], self.cands[c], self.p, &mut self.cross, mc);
+        // New rows of W_c: L22⁻¹ (S_ac − L21 W_c).
+        for ra in 0..ma {
+            let row = (dim0 + ra) * st;
+            let lrow = &self.l[row..row + dim0 + ra + 1];
+            for q in 0..mc {
+                let mut v = self.cross[ra * mc + q];
+                for (k, &lk) in lrow[..dim0 + ra].iter().enumerate() {
+                    v -= lk * self.w[wo + k * mc + q];
+                }
+                self.w[wo + (dim0 + ra) * mc + q] = v / lrow[dim0 + ra];
+            }
+        }
+        // S_c|ℋ −= WnewᵀWnew, y_c −= Wnewᵀ z_a.
+        for q1 in 0..mc {
+            for q2 in 0..mc {
+                let mut v = 0.0;
+                for ra in 0..ma {
+                    v += self.w[wo + (dim0 + ra) * mc + q1] * self.w[wo + (dim0 + ra) * mc + q2];
+                }
+                self.s[so + q1 * mc + q2] -= v;
+            }
+            let mut v = 0.0;
+            for ra in 0..ma {
+                v += self.w[wo + (dim0 + ra) * mc + q1] * self.z[dim0 + ra];
+            }
+            self.y[yo + q1] -= v;
+        }
+        // D²_{ℋ∪c} = D²_ℋ + y_cᵀ S_c|ℋ⁻¹ y_c.
+        self.tmp.clear();
+        self.tmp.extend_from_slice(&self.s[so..so + mc * mc]);
+        let q = if chol_in_place(&mut self.tmp, mc) {
+            self.zbuf.clear();
+            let mut acc = 0.0;
+            for r in 0..mc {
+                let mut v = self.y[yo + r];
+                for k in 0..r {
+                    v -= self.tmp[r * mc + k] * self.zbuf[k];
+                }
+                let zr = v / self.tmp[r * mc + r];
+                self.zbuf.push(zr);
+                acc += zr * zr;
+            }
+            acc
+        } else {
+            f64::INFINITY
+        };
+        self.d2c[c] = if q.is_finite() {
+            self.d2 + q
+        } else {
+            f64::INFINITY
+        };
+    }
+
+    fn pop(&mut self) {
+        let Some((ui, _uv, kl)) = self.marks.pop() else {
+            return;
+        };
+        while self.undo_idx.len() > ui {
+            let Some((c, start)) = self.undo_idx.pop() else {
+                break;
+            };
+            let mc = self.m_of[c];
+            let (so, yo) = (self.s_off[c], self.y_off[c]);
+            self.s[so..so + mc * mc].copy_from_slice(&self.undo_vals[start..start + mc * mc]);
+            self.y[yo..yo + mc]
+                .copy_from_slice(&self.undo_vals[start + mc * mc..start + mc * mc + mc]);
+            self.d2c[c] = self.undo_vals[start + mc * mc + mc];
+            self.undo_vals.truncate(start);
+        }
+        while self.kill_log.len() > kl {
+            if let Some(c) = self.kill_log.pop() {
+                self.dead[c] = false;
+            }
+        }
+        if let Some((a, dim0)) = self.path.pop() {
+            self.feat_used[self.cands[a].feature] = false;
+            self.dim = dim0;
+        }
+        if let Some(d2) = self.d2_stack.pop() {
+            self.d2 = d2;
+        }
     }
 }
 
-/// `out += H_a P H_bᵀ` (row-major `m_a × m_b`, row length `mb`), without allocating.
-fn cross_into(a: &Candidate, b: &Candidate, p: &DMatrix<f64>, out: &mut [f64], mb: usize) {
-    let ma = a.lin.dim();
-    for ba in &a.lin.h {
-        let ha = ba.block.as_slice(); // column-major ma × wa
-        let wa = ba.width();
-        for bb in &b.lin.h {
-            let hb = bb.block.as_slice(); // column-major mb × wb
-            let wb = bb.width();
-            for r in 0..ma {
-                for l in 0..wb {
-                    let mut t = 0.0;
-                    for k in 0..wa {
-                        t += ha[r + k * ma] * p[(ba.offset + k, bb.offset + l)];
-                    }
-                    if t != 0.0 {
-                        for q in 0..mb {
-                            out[r * mb + q] += t * hb[q + l * mb];
-                        }
-                    }
-                }
+/// In-place Cholesky of a row-major m × m SPD matrix (lower triangle); false if not PD.
+fn chol_in_place(a: &mut [f64], m: usize) -> bool {
+    for j in 0..m {
+        let mut d = a[j * m + j];
+        for k in 0..j {
+            d -= a[j * m + k] * a[j * m + k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * m + j] = d;
+        for i in (j + 1)..m {
+            let mut v = a[i * m + j];
+            for k in 0..j {
+                v -= a[i * m + k] * a[j * m + k];
+            }
+            a[i * m + j] = v / d;
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::{Linearization, StateBlock, state_cross_covariance};
+    use nalgebra::DVector;
+
+    fn cand(blocks: Vec<StateBlock>, m: usize) -> Candidate {
+        Candidate {
+            feature: 0,
+            d2: 0.0,
+            lin: Linearization {
+                f: DVector::zeros(m),
+                h: blocks,
+                g: DMatrix::zeros(m, 0),
+                c_y: DMatrix::zeros(0, 0),
+            },
+            s: DMatrix::identity(m, m),
+        }
+    }
+
+    #[test]
+    fn cross_into_matches_dense_products() {
+        let n = 9;
+        let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0);
+        let p = &a * a.transpose();
+        let ca = cand(
+            vec![
+                StateBlock::new(0, DMatrix::from_fn(2, 3, |i, j| (i + 2 * j) as f64 - 1.5)),
+                StateBlock::new(5, DMatrix::from_fn(2, 2, |i, j| (i * j) as f64 + 0.5)),
+            ],
+            2,
+        );
+        let cb = cand(
+            vec![
+                StateBlock::new(
+                    0,
+                    DMatrix::from_fn(3, 3, |i, j| (i as f64 - j as f64) * 0.7),
+                ),
+                StateBlock::new(3, DMatrix::from_fn(3, 2, |i, j| (i + j) as f64 * 0.3)),
+            ],
+            3,
+        );
+        let mut out = vec![0.0; 6];
+        crate::compat::cross_into(&ca, &cb, &p, &mut out, 3);
+        let dense = state_cross_covariance(&ca.lin, &cb.lin, &p);
+        let full = ca.lin.dense_h(n) * &p * cb.lin.dense_h(n).transpose();
+        for r in 0..2 {
+            for q in 0..3 {
+                assert!((out[r * 3 + q] - dense[(r, q)]).abs() < 1e-9);
+                assert!((full[(r, q)] - dense[(r, q)]).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn small_cholesky() {
+        let mut a = vec![4.0, 2.0, 2.0, 3.0];
+        assert!(chol_in_place(&mut a, 2));
+        assert!((a[0] - 2.0).abs() < 1e-15 && (a[2] - 1.0).abs() < 1e-15);
+        assert!((a[3] - 2f64.sqrt()).abs() < 1e-15);
+        let mut b = vec![1.0, 2.0, 2.0, 1.0];
+        assert!(!chol_in_place(&mut b, 2));
     }
 }

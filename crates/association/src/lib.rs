@@ -8,6 +8,7 @@ mod hypothesis;
 mod jcbb;
 mod model;
 mod nn;
+mod relinearize;
 mod unique;
 
 pub use compat::{
@@ -20,4 +21,5 @@ pub use hypothesis::Hypothesis;
 pub use jcbb::{JcbbOptions, JcbbResult, ObservationOrder, Termination, jcbb};
 pub use model::{Linearization, PairingModel, StateBlock};
 pub use nn::nearest_neighbour;
+pub use relinearize::Relinearized;
 pub use unique::{Round, UniqueCandidate, UniqueCandidateOptions, unique_candidate};
