@@ -572,6 +572,10 @@ pub struct Segmenter {
     merged: Vec<Fit>,
     finals: Vec<(Fit, usize)>,
     prefix: Vec<f64>,
+    /// (1/√k, 1/k) for k = 0..=30 (k = 0 unused).
+    inv_sqrt: [(f64, f64); 31],
+    /// Cached breakpoint factor sin Δθ / sin(λ − Δθ) for the last Δθ seen.
+    bp_cache: (f64, f64),
     /// Per final segment: has its end / start been claimed by a pair rule.
     end_done: Vec<bool>,
     start_done: Vec<bool>,
@@ -600,6 +604,11 @@ impl Segmenter {
             merged: Vec::new(),
             finals: Vec::new(),
             prefix: Vec::new(),
+            inv_sqrt: std::array::from_fn(|k| {
+                let k = k.max(1) as f64;
+                (1.0 / k.sqrt(), 1.0 / k)
+            }),
+            bp_cache: (f64::NAN, 0.0),
             end_done: Vec::new(),
             start_done: Vec::new(),
         })
@@ -687,8 +696,11 @@ impl Segmenter {
                 true
             } else {
                 let r = a.range.min(b.range);
-                let dmax = r * dth.sin() / (o.breakpoint_lambda - dth).sin()
-                    + o.breakpoint_sigmas * noise.sigma_range_at(r);
+                // Uniform scans repeat the same Δθ: compute the sines once.
+                if (dth - self.bp_cache.0).abs() > 1e-12 || self.bp_cache.0.is_nan() {
+                    self.bp_cache = (dth, dth.sin() / (o.breakpoint_lambda - dth).sin());
+                }
+                let dmax = r * self.bp_cache.1 + o.breakpoint_sigmas * noise.sigma_range_at(r);
                 (b.pos - a.pos).norm_squared() > dmax * dmax
             };
             if brk {
@@ -724,6 +736,7 @@ impl Segmenter {
         let o = &self.options;
         let h = o.split_window / 2;
         let w = o.step_window;
+        let inv_sqrt = &self.inv_sqrt;
         let (mut best, mut best_ratio) = (s, 0.0);
         let (mut best_step, mut rs) = (s, 0.0f64);
         let mut rd = 0.0f64;
@@ -731,9 +744,9 @@ impl Segmenter {
             let sr = o.split_sigmas * noise.sigma_range_at(pts[s + i].range);
             let lo = i.saturating_sub(h);
             let hi = (i + h).min(n - 1);
-            let cnt = (hi + 1 - lo) as f64;
-            let avg = (self.prefix[hi + 1] - self.prefix[lo]) / cnt;
-            let thr = o.split_distance.max(sr / cnt.sqrt());
+            let cnt = hi + 1 - lo;
+            let avg = (self.prefix[hi + 1] - self.prefix[lo]) * inv_sqrt[cnt].1;
+            let thr = o.split_distance.max(sr * inv_sqrt[cnt].0);
             let ratio = avg.abs() / thr;
             rd = rd.max(ratio);
             if ratio > best_ratio {
@@ -743,9 +756,13 @@ impl Segmenter {
             let ml = (i + 1).min(w);
             let mr = (n - 1 - i).min(w);
             if ml >= 3 && mr >= 3 {
-                let left = (self.prefix[i + 1] - self.prefix[i + 1 - ml]) / ml as f64;
-                let right = (self.prefix[i + 1 + mr] - self.prefix[i + 1]) / mr as f64;
-                let gain = (1.0 / ml as f64 + 1.0 / mr as f64).sqrt();
+                let left = (self.prefix[i + 1] - self.prefix[i + 1 - ml]) * inv_sqrt[ml].1;
+                let right = (self.prefix[i + 1 + mr] - self.prefix[i + 1]) * inv_sqrt[mr].1;
+                let gain = if ml == mr {
+                    inv_sqrt[ml].0 * std::f64::consts::SQRT_2
+                } else {
+                    (inv_sqrt[ml].1 + inv_sqrt[mr].1).sqrt()
+                };
                 let thr = o.split_distance.max(sr * gain);
                 let ratio = (right - left).abs() / thr;
                 if ratio > rs {
