@@ -65,10 +65,11 @@ pub(crate) struct DiagBlock {
 /// P ← J (P − W Wᵀ) Jᵀ,   J = blockdiag(blocks) (identity elsewhere)
 /// ```
 ///
+/// Only the lower triangle of `p` is read and written (it is the authoritative half; the
+/// upper triangle outside the diagonal tiles is left stale — see [`mirror_lower`]).
 /// `boundaries` are the state indices where entity blocks start (ascending, from 0), so that
-/// column tiles never split a block. Each tile of about 32 columns is corrected on and below
-/// the diagonal while it sits in cache, then mirrored to the upper triangle (contiguous
-/// writes), so the result is exactly symmetric.
+/// column tiles never split a block. Each tile of about 64 columns is corrected on and below
+/// the diagonal while it sits in cache.
 pub(crate) fn fused_correction(
     p: &mut DMatrix<f64>,
     w: &DMatrix<f64>,
@@ -76,11 +77,9 @@ pub(crate) fn fused_correction(
     boundaries: &[usize],
 ) {
     const TILE: usize = 64;
-    const ROWS: usize = 128;
     let n = p.nrows();
     let m = w.ncols();
-    let ws = w.as_slice();
-    let ps = p.as_mut_slice();
+    let wt = w.transpose();
     // Tiles at block boundaries.
     let mut cuts = Vec::with_capacity(n / TILE + 2);
     cuts.push(0);
@@ -98,16 +97,18 @@ pub(crate) fn fused_correction(
             first_block += 1;
         }
         let tile_blocks = &blocks[first_block..];
-        // 1. Rank-m correction of rows j0..n of the tile's columns, in row chunks so that
-        //    the chunk of W is reused from L1 by every column of the tile.
-        let mut r0 = j0;
-        while r0 < n {
-            let r1 = (r0 + ROWS).min(n);
-            for c in j0..j1 {
-                let col = &mut ps[c * n + r0..c * n + r1];
-                rank_update_chunk(col, ws, n, m, c, r0, r1);
+        // 1. Rank-m correction of rows j0..n of the tile's columns (matrixmultiply's packed
+        //    gemm on the tile: rows below the tile are never read or written twice).
+        if m > 0 {
+            let mut tile = p.view_mut((j0, j0), (n - j0, j1 - j0));
+            tile.gemm(-1.0, &w.rows(j0, n - j0), &wt.columns(j0, j1 - j0), 1.0);
+        }
+        let ps = p.as_mut_slice();
+        // The diagonal tile in full (the blocks on the diagonal mix both halves).
+        for c in j0..j1 {
+            for i in (c + 1)..j1 {
+                ps[c + i * n] = ps[i + c * n];
             }
-            r0 = r1;
         }
         // 2. Rows: P[rows_a, c] ← J_a P[rows_a, c] for the blocks at or below the tile.
         if !tile_blocks.is_empty() {
@@ -145,63 +146,23 @@ pub(crate) fn fused_correction(
                 }
             }
         }
-        // 4. Mirror the tile's lower part (diagonal tile included) to the upper triangle.
-        for c in j0..j1 {
-            for i in (c + 1)..j1 {
-                ps[c + i * n] = ps[i + c * n];
-            }
-        }
-        for i in j1..n {
-            for c in j0..j1 {
-                ps[c + i * n] = ps[i + c * n];
-            }
-        }
     }
 }
 
-/// `col[i − r0] −= Σ_k W[i, k] W[c, k]` for rows `r0..r1` (W column-major, n rows, m columns),
-/// four columns of W at a time.
-#[inline]
-fn rank_update_chunk(
-    col: &mut [f64],
-    ws: &[f64],
-    n: usize,
-    m: usize,
-    c: usize,
-    r0: usize,
-    r1: usize,
-) {
-    let mut k = 0;
-    while k + 4 <= m {
-        let (a0, a1, a2, a3) = (
-            ws[c + k * n],
-            ws[c + (k + 1) * n],
-            ws[c + (k + 2) * n],
-            ws[c + (k + 3) * n],
-        );
-        let w0 = &ws[k * n + r0..k * n + r1];
-        let w1 = &ws[(k + 1) * n + r0..(k + 1) * n + r1];
-        let w2 = &ws[(k + 2) * n + r0..(k + 2) * n + r1];
-        let w3 = &ws[(k + 3) * n + r0..(k + 3) * n + r1];
-        for ((((x, b0), b1), b2), b3) in col.iter_mut().zip(w0).zip(w1).zip(w2).zip(w3) {
-            *x -= a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3;
+/// Copies the lower triangle of a square matrix onto its upper triangle, in tiles (the
+/// writes are contiguous runs of a tile's height).
+pub(crate) fn mirror_lower(p: &mut DMatrix<f64>) {
+    const T: usize = 64;
+    let n = p.nrows();
+    let ps = p.as_mut_slice();
+    let mut j0 = 0;
+    while j0 < n {
+        let j1 = (j0 + T).min(n);
+        for i in j0..n {
+            for c in j0..j1.min(i) {
+                ps[c + i * n] = ps[i + c * n];
+            }
         }
-        k += 4;
-    }
-    while k + 2 <= m {
-        let (a0, a1) = (ws[c + k * n], ws[c + (k + 1) * n]);
-        let w0 = &ws[k * n + r0..k * n + r1];
-        let w1 = &ws[(k + 1) * n + r0..(k + 1) * n + r1];
-        for ((x, b0), b1) in col.iter_mut().zip(w0).zip(w1) {
-            *x -= a0 * b0 + a1 * b1;
-        }
-        k += 2;
-    }
-    if k < m {
-        let a0 = ws[c + k * n];
-        let w0 = &ws[k * n + r0..k * n + r1];
-        for (x, b0) in col.iter_mut().zip(w0) {
-            *x -= a0 * b0;
-        }
+        j0 = j1;
     }
 }

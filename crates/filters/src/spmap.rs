@@ -33,6 +33,14 @@
 //! (robot: a rotation by −dφ of the (x, y) rows; edges: the dy row scaled by cos dφ;
 //! points: the identity), one pass over `C`.
 //!
+//! **Storage and cost.** The covariance is a dense column-major `DMatrix` of which only the
+//! lower triangle is kept current. The correction and the centering are fused into one pass
+//! over that triangle, in tiles of about 64 columns that stay in cache: the rank-m product
+//! of each tile goes through nalgebra's `gemm` (matrixmultiply), the centering rotations
+//! are applied while the tile is hot. The full columns of the paired blocks (for `A`) are
+//! gathered from the triangle in O(n m). [`SpMap::covariance`] returns a full symmetric
+//! copy; the block accessors read the triangle directly.
+//!
 //! ## New features
 //!
 //! An unpaired observation becomes feature G with `x̂_WG = x̂_WR ⊕ x̂_RE` and
@@ -54,7 +62,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ekf::{CovarianceForm, UpdateReport, correct_covariance, kalman_gain};
 use crate::error::{FilterError, Result, check_cov, check_dim};
-use crate::linalg::{DiagBlock, fused_correction, symmetrize};
+use crate::linalg::{DiagBlock, fused_correction, mirror_lower, symmetrize};
 use crate::motion::{check_odometry, odometry_jacobian, sym3, to_dyn3};
 
 /// Extent of a segment along its own x axis: abscissas of its endpoints (m), `start ≤ end`.
@@ -233,7 +241,7 @@ impl Default for SpMapOptions {
 /// map.update(&[obs]).unwrap();
 /// assert!(map.robot_cov()[(0, 0)] < before);
 /// ```
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(try_from = "SpMapData", into = "SpMapData")]
 pub struct SpMap {
     robot: Location,
@@ -241,6 +249,19 @@ pub struct SpMap {
     offsets: Vec<usize>,
     cov: DMatrix<f64>,
     options: SpMapOptions,
+}
+
+impl PartialEq for SpMap {
+    /// Equal estimates: locations, features, options and the covariance (its lower
+    /// triangle, the half the map keeps).
+    fn eq(&self, other: &Self) -> bool {
+        let n = self.cov.nrows();
+        self.robot == other.robot
+            && self.features == other.features
+            && self.options == other.options
+            && other.cov.nrows() == n
+            && (0..n).all(|j| (j..n).all(|i| self.cov[(i, j)] == other.cov[(i, j)]))
+    }
 }
 
 /// The serialised form of an [`SpMap`] (validated on deserialisation).
@@ -257,7 +278,8 @@ pub struct SpMapData {
 }
 
 impl From<SpMap> for SpMapData {
-    fn from(m: SpMap) -> Self {
+    fn from(mut m: SpMap) -> Self {
+        mirror_lower(&mut m.cov);
         Self {
             robot: m.robot,
             features: m.features,
@@ -364,7 +386,7 @@ impl SpMap {
 
     /// Covariance `C_R` of the robot perturbation `d_R` (robot frame).
     pub fn robot_cov(&self) -> Matrix3<f64> {
-        Matrix3::from_fn(|i, j| self.cov[(i, j)])
+        Matrix3::from_fn(|i, j| self.at(i, j))
     }
 
     /// The robot as an uncertain location (kind `Robot`, centred).
@@ -373,7 +395,7 @@ impl SpMap {
             loc: self.robot,
             kind: EntityKind::Robot,
             pert: DVector::zeros(3),
-            cov: self.cov.view((0, 0), (3, 3)).into_owned(),
+            cov: self.sym_block(0, 0, 3, 3),
         }
     }
 
@@ -408,7 +430,7 @@ impl SpMap {
     /// [`FilterError::FeatureIndex`].
     pub fn feature_cov(&self, i: usize) -> Result<DMatrix<f64>> {
         let (off, dof) = self.block(i)?;
-        Ok(self.cov.view((off, off), (dof, dof)).into_owned())
+        Ok(self.sym_block(off, off, dof, dof))
     }
 
     /// Feature `i` as an uncertain location (centred, with its marginal covariance).
@@ -445,7 +467,7 @@ impl SpMap {
     /// [`FilterError::FeatureIndex`].
     pub fn robot_feature_cross(&self, i: usize) -> Result<DMatrix<f64>> {
         let (off, dof) = self.block(i)?;
-        Ok(self.cov.view((0, off), (3, dof)).into_owned())
+        Ok(self.sym_block(0, off, 3, dof))
     }
 
     /// Cross-covariance of features `i` (rows) and `j` (columns).
@@ -455,12 +477,46 @@ impl SpMap {
     pub fn feature_cross(&self, i: usize, j: usize) -> Result<DMatrix<f64>> {
         let (oi, di) = self.block(i)?;
         let (oj, dj) = self.block(j)?;
-        Ok(self.cov.view((oi, oj), (di, dj)).into_owned())
+        Ok(self.sym_block(oi, oj, di, dj))
     }
 
-    /// The whole covariance of `[d_R, p_E1, …, p_EN]`.
-    pub fn covariance(&self) -> &DMatrix<f64> {
-        &self.cov
+    /// The whole covariance of `[d_R, p_E1, …, p_EN]` (an O(n²) copy: the map keeps only
+    /// its lower triangle up to date; use the block accessors where they suffice).
+    pub fn covariance(&self) -> DMatrix<f64> {
+        let mut c = self.cov.clone();
+        mirror_lower(&mut c);
+        c
+    }
+
+    /// Entry `(i, j)` of the covariance, read from the lower triangle.
+    fn at(&self, i: usize, j: usize) -> f64 {
+        if i >= j {
+            self.cov[(i, j)]
+        } else {
+            self.cov[(j, i)]
+        }
+    }
+
+    /// A block of the covariance, read from the lower triangle.
+    fn sym_block(&self, r0: usize, c0: usize, nr: usize, nc: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(nr, nc, |i, j| self.at(r0 + i, c0 + j))
+    }
+
+    /// Full columns `off..off+dof` of the covariance (n × dof): the part on and below the
+    /// diagonal is contiguous, the part above is gathered from the rows.
+    fn full_columns(&self, off: usize, dof: usize) -> DMatrix<f64> {
+        let n = self.cov.nrows();
+        let mut out = DMatrix::zeros(n, dof);
+        for j in 0..dof {
+            let c = off + j;
+            let col = &self.cov.as_slice()[c * n..(c + 1) * n];
+            let dst = &mut out.as_mut_slice()[j * n..(j + 1) * n];
+            dst[c..].copy_from_slice(&col[c..]);
+            for (r, d) in dst.iter_mut().enumerate().take(c) {
+                *d = self.cov[(c, r)];
+            }
+        }
+        out
     }
 
     fn block(&self, i: usize) -> Result<(usize, usize)> {
@@ -481,7 +537,7 @@ impl SpMap {
         let c_r = self.robot_cov();
         let new_rr = sym3(&(f * c_r * f.transpose() + q));
         for c in 3..n {
-            let v = Vector3::new(self.cov[(0, c)], self.cov[(1, c)], self.cov[(2, c)]);
+            let v = Vector3::new(self.cov[(c, 0)], self.cov[(c, 1)], self.cov[(c, 2)]);
             let w = f * v;
             for r in 0..3 {
                 self.cov[(r, c)] = w[r];
@@ -524,19 +580,20 @@ impl SpMap {
         cov.view_mut((0, 0), (n, n)).copy_from(&self.cov);
         // Rows J_GR C_R,: of every new feature, stacked (extra × n), and J_GR for each.
         let mut jacs = Vec::with_capacity(obs.len());
+        let robot_rows = self.full_columns(0, 3); // n × 3
         let mut row = n;
         for o in obs {
             let dof = o.kind.dof();
             let j =
                 UncertainLocation::reference_change_jacobian(EntityKind::Robot, &o.x_re, o.kind);
-            let cross = &j * self.cov.rows(0, 3); // dof × n
+            let cross = &j * robot_rows.transpose(); // dof × n
             cov.view_mut((row, 0), (dof, n)).copy_from(&cross);
             cov.view_mut((0, row), (n, dof))
                 .copy_from(&cross.transpose());
             jacs.push((row, j));
             row += dof;
         }
-        let c_r = self.cov.view((0, 0), (3, 3)).into_owned();
+        let c_r = self.sym_block(0, 0, 3, 3);
         for (a, (ra, ja)) in jacs.iter().enumerate() {
             let jc = ja * &c_r;
             for (rb, jb) in jacs.iter().skip(a) {
@@ -620,9 +677,9 @@ impl SpMap {
     pub fn innovation(&self, obs: &PairingObs) -> Result<Innovation> {
         let lin = self.linearize(obs)?;
         let p = &lin.pairing;
-        let c_rr = self.cov.view((0, 0), (3, 3));
-        let c_rg = self.cov.view((0, lin.off), (3, lin.dof));
-        let c_gg = self.cov.view((lin.off, lin.off), (lin.dof, lin.dof));
+        let c_rr = self.sym_block(0, 0, 3, 3);
+        let c_rg = self.sym_block(0, lin.off, 3, lin.dof);
+        let c_gg = self.sym_block(lin.off, lin.off, lin.dof, lin.dof);
         let hr_crg_hg = &p.h_r * c_rg * p.h_g.transpose();
         let mut s = &p.h_r * c_rr * p.h_r.transpose()
             + &hr_crg_hg
@@ -655,21 +712,13 @@ impl SpMap {
         let mut a = DMatrix::zeros(n, total);
         let mut f = DVector::zeros(total);
         let mut row = 0;
+        let robot_cols = self.full_columns(0, 3);
         for l in lins {
             let m = l.pairing.dim();
+            let feature_cols = self.full_columns(l.off, l.dof);
             let mut cols = a.columns_mut(row, m);
-            cols.gemm(
-                1.0,
-                &self.cov.columns(0, 3),
-                &l.pairing.h_r.transpose(),
-                0.0,
-            );
-            cols.gemm(
-                1.0,
-                &self.cov.columns(l.off, l.dof),
-                &l.pairing.h_g.transpose(),
-                1.0,
-            );
+            cols.gemm(1.0, &robot_cols, &l.pairing.h_r.transpose(), 0.0);
+            cols.gemm(1.0, &feature_cols, &l.pairing.h_g.transpose(), 1.0);
             f.rows_mut(row, m).copy_from(&l.pairing.f);
             row += m;
         }
@@ -713,6 +762,7 @@ impl SpMap {
             // One fused pass: C ← J (C − W Wᵀ) Jᵀ.
             CovarianceForm::Symmetric => fused_correction(&mut self.cov, &gain.w, &blocks, &bounds),
             CovarianceForm::Joseph => {
+                mirror_lower(&mut self.cov);
                 correct_covariance(&mut self.cov, &a, &gain, CovarianceForm::Joseph)?;
                 let none = DMatrix::zeros(self.cov.nrows(), 0);
                 fused_correction(&mut self.cov, &none, &blocks, &bounds);

@@ -100,7 +100,7 @@ fn update_equals_dense_ekf_then_centering() {
         assert_relative_eq!(m.covariance(), &expected, epsilon = 1e-12);
         assert_eq!(
             m.covariance(),
-            &m.covariance().transpose(),
+            m.covariance().transpose(),
             "exactly symmetric"
         );
     }
@@ -244,7 +244,7 @@ fn covariance_stays_symmetric_positive_definite_through_1000_updates() {
     let mut updates = 0;
     run_with(&cfg, 11, |map, step| {
         let c = map.covariance();
-        assert_eq!(c, &c.transpose(), "asymmetric at step {step}");
+        assert_eq!(c, c.transpose(), "asymmetric at step {step}");
         if !map.is_empty() && step > 0 {
             updates += 1;
             let scale = c.diagonal().max();
@@ -273,7 +273,7 @@ fn removing_a_feature_marginalises_it() {
         .clone()
         .remove_rows(off, d)
         .remove_columns(off, d);
-    assert_eq!(m.covariance(), &expected);
+    assert_eq!(m.covariance(), expected);
     assert_eq!(m.feature(i).unwrap(), map.feature(i + 1).unwrap());
     assert_eq!(m.feature_cov(i).unwrap(), map.feature_cov(i + 1).unwrap());
     // Pairings shift with the indices and still work.
