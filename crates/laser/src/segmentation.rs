@@ -94,7 +94,12 @@ pub struct SegmentationOptions {
     /// End points farther than this many σ from their line are trimmed (dimensionless, > 0).
     /// Default 3.
     pub trim_sigmas: f64,
-    /// Fewest points in a segment (≥ 2). Default 5.
+    /// Largest angle between a beam and the normal of the segment it supports (rad, in
+    /// (0, π/2]): points seen more obliquely are trimmed from the segment's ends. At grazing
+    /// incidence the breakpoint test selects points by their range error, which biases the
+    /// line. Default 80° (= 90° − the default λ).
+    pub max_incidence: f64,
+    /// Fewest points in a segment (≥ 2). Default 10.
     pub min_points: usize,
     /// Shortest segment (m, ≥ 0). Default 0.1.
     pub min_length: f64,
@@ -124,6 +129,7 @@ impl Default for SegmentationOptions {
             merge_confidence: 0.99,
             merge_slack: 2.0,
             trim_sigmas: 2.0,
+            max_incidence: 80f64.to_radians(),
             min_points: 10,
             min_length: 0.2,
             fit_iterations: 2,
@@ -185,6 +191,9 @@ impl SegmentationOptions {
         }
         if !in_open(self.trim_sigmas, 0.0, f64::INFINITY) {
             return bad("trim_sigmas", self.trim_sigmas);
+        }
+        if !(self.max_incidence > 0.0 && self.max_incidence <= FRAC_PI_2) {
+            return bad("max_incidence", self.max_incidence);
         }
         if self.min_points < 2 {
             return bad("min_points", self.min_points as f64);
@@ -666,7 +675,7 @@ impl Segmenter {
             self.merge(pts, &noise);
             for k in 0..self.merged.len() {
                 let f = self.merged[k];
-                if let Some(f) = self.trim(pts, f)
+                if let Some(f) = self.trim(pts, &scan.x_rs.translation(), f)
                     && f.e + 1 - f.s >= self.options.min_points
                     && f.t1 - f.t0 >= self.options.min_length
                 {
@@ -783,15 +792,15 @@ impl Segmenter {
         self.pieces.clear();
         self.stack.clear();
         self.stack.push((gs, ge));
-        let h = self.options.split_window / 2;
         while let Some((s, e)) = self.stack.pop() {
             let n = e + 1 - s;
             if n < 3 {
                 self.pieces.push((s, e));
                 continue;
             }
-            // Chord between the averaged ends (h + 1 points each, at most a third of the piece).
-            let m = (h + 1).min(n / 3).max(1);
+            // Chord between the averaged ends (`step_window` points each, at most a third of
+            // the piece): averaging keeps the chord's own noise from causing splits.
+            let m = self.options.step_window.min(n / 3).max(1);
             let a = mean_pos(&pts[s..s + m]);
             let b = mean_pos(&pts[e + 1 - m..=e]);
             let d = b - a;
@@ -865,8 +874,25 @@ impl Segmenter {
         (v.transpose() * si * v)[(0, 0)] < self.merge_threshold
     }
 
-    /// Drops end points farther than `trim_sigmas` from the line, refitting (≤ 3 rounds).
-    fn trim(&self, pts: &[ScanPoint], mut f: Fit) -> Option<Fit> {
+    /// Drops end points seen at more than `max_incidence` from the line's normal, then end
+    /// points farther than `trim_sigmas` from the line, refitting (≤ 3 rounds).
+    fn trim(&self, pts: &[ScanPoint], origin: &Vector2<f64>, mut f: Fit) -> Option<Fit> {
+        let cos_max = self.options.max_incidence.cos();
+        let grazing = |f: &Fit, p: &ScanPoint| {
+            let (c, sn) = f.normal();
+            let d = p.pos - origin;
+            (c * d.x + sn * d.y).abs() < cos_max * d.norm()
+        };
+        let (mut s, mut e) = (f.s, f.e);
+        while s < e && grazing(&f, &pts[s]) {
+            s += 1;
+        }
+        while e > s && grazing(&f, &pts[e]) {
+            e -= 1;
+        }
+        if (s, e) != (f.s, f.e) {
+            f = fit_line(pts, s, e, self.options.fit_iterations)?;
+        }
         for _ in 0..3 {
             let (mut s, mut e) = (f.s, f.e);
             if e + 1 - s <= self.options.min_points {
@@ -925,11 +951,14 @@ impl Segmenter {
                 self.start_done[i + 1] = true;
                 continue;
             }
-            // A step: the end of one segment in front of the other's line (a leaf set back).
-            if b.side(&a_end) > o.door_min_depth {
-                push_door(out, pts, scan, &a, true, i);
-            } else if a.side(&b_start) > o.door_min_depth {
-                push_door(out, pts, scan, &b, false, i + 1);
+            // A step between near-parallel segments: the end of one in front of the other's
+            // line (a door leaf set back in its frame).
+            if dphi.abs() < o.corner_min_angle {
+                if b.side(&a_end) > o.door_min_depth {
+                    push_door(out, pts, scan, &a, true, i);
+                } else if a.side(&b_start) > o.door_min_depth {
+                    push_door(out, pts, scan, &b, false, i + 1);
+                }
             }
             self.end_done[i] = true;
             self.start_done[i + 1] = true;

@@ -51,6 +51,35 @@ fn cluttered_rooms_detection_and_accuracy() {
         ce_in,
         ce_max
     );
+    let de_in = e.door_errors.iter().filter(|&&d| d <= 0.05).count();
+    println!(
+        "door frames: {} features, {} within 5 cm of a true jamb or corner",
+        e.door_errors.len(),
+        de_in
+    );
+    assert!(de_in as f64 >= 0.8 * e.door_errors.len() as f64);
+    let med = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        (
+            v[v.len() / 2],
+            v.iter().filter(|&&x| x <= 5.991).count() as f64 / v.len() as f64,
+        )
+    };
+    println!(
+        "corner NEES median/frac<5.99: {:?}; door frame: {:?}",
+        med(&e.corner_nees),
+        med(&e.door_nees)
+    );
+    // The point covariances are roughly honest: the median NEES (χ²₂ median 1.39) and the
+    // share inside the 95 % gate, robust to the few features matched to the wrong edge.
+    let (cm, cf) = med(&e.corner_nees);
+    let (dm, df) = med(&e.door_nees);
+    assert!((1.0..=2.0).contains(&cm) && cf >= 0.9, "corners {cm} {cf}");
+    assert!(
+        (1.0..=2.0).contains(&dm) && df >= 0.85,
+        "door frames {dm} {df}"
+    );
     assert!(
         e.detection_rate() >= 0.95,
         "detection {}",

@@ -19,6 +19,8 @@ pub struct Room {
     pub leaves: Vec<usize>,
     /// Ids of surfaces that are not structure walls (jambs, boxes, pillars).
     pub clutter: Vec<usize>,
+    /// Door frames: the two jambs of every door, in the wall plane (world frame).
+    pub jambs: Vec<Vector2<f64>>,
 }
 
 pub fn v(x: f64, y: f64) -> Vector2<f64> {
@@ -66,6 +68,7 @@ pub fn make_room(
     let mut corners = vec![v(0.0, 0.0), v(w, 0.0), v(w, h), v(0.0, h)];
     let mut leaves = Vec::new();
     let mut clutter = Vec::new();
+    let mut jambs = Vec::new();
     // Doors on distinct walls: wall k runs from corners[k] to corners[k+1].
     let verts = corners.clone();
     let n_doors = spec.closed_doors + spec.open_doors;
@@ -91,6 +94,8 @@ pub fn make_room(
         let p1 = p0 + dir * width;
         world.add_wall(a, p0);
         world.add_wall(p1, b);
+        jambs.push(p0);
+        jambs.push(p1);
         if open {
             // Jambs 10 cm deep and a corridor wall 1.5 m behind.
             clutter.push(world.add_wall(p0, p0 + out * 0.1));
@@ -144,6 +149,7 @@ pub fn make_room(
         corners,
         leaves,
         clutter,
+        jambs,
     }
 }
 
@@ -224,6 +230,12 @@ pub struct Eval {
     /// Visible true corners (both walls well hit near it) and how many were found.
     pub corners_true: usize,
     pub corners_found: usize,
+    /// Distance of every door-frame feature to the nearest true vertical edge (jamb or
+    /// corner), and the number of visible jambs (a wall segment ends within 5 cm) found.
+    pub door_errors: Vec<f64>,
+    /// NEES of the corner and door-frame positions against the nearest true edge (2 dof).
+    pub corner_nees: Vec<f64>,
+    pub door_nees: Vec<f64>,
 }
 
 impl Eval {
@@ -239,6 +251,9 @@ impl Eval {
         self.corner_errors.extend_from_slice(&o.corner_errors);
         self.corners_true += o.corners_true;
         self.corners_found += o.corners_found;
+        self.door_errors.extend_from_slice(&o.door_errors);
+        self.corner_nees.extend_from_slice(&o.corner_nees);
+        self.door_nees.extend_from_slice(&o.door_nees);
     }
     pub fn detection_rate(&self) -> f64 {
         self.detected as f64 / self.true_walls.max(1) as f64
@@ -341,7 +356,26 @@ pub fn evaluate(room: &Room, x_wr: &Location, ids: &[Option<usize>], f: &ScanFea
         .iter()
         .map(|c| x_rw.transform_point(c))
         .collect();
+    let jambs: Vec<Vector2<f64>> = room.jambs.iter().map(|c| x_rw.transform_point(c)).collect();
     for pf in &f.features {
+        if pf.kind == cps_laser::FeatureKind::DoorFrame {
+            let p = pf.position();
+            let d = jambs
+                .iter()
+                .chain(corners.iter())
+                .map(|c| (c - p).norm())
+                .fold(f64::INFINITY, f64::min);
+            e.door_errors.push(d);
+            if let Some(c) = jambs
+                .iter()
+                .chain(corners.iter())
+                .find(|c| (*c - p).norm() <= d)
+            {
+                let r = p - c;
+                e.door_nees
+                    .push((r.transpose() * pf.covariance().try_inverse().unwrap() * r)[(0, 0)]);
+            }
+        }
         if matches!(
             pf.kind,
             cps_laser::FeatureKind::ConcaveCorner | cps_laser::FeatureKind::ConvexCorner
@@ -352,6 +386,11 @@ pub fn evaluate(room: &Room, x_wr: &Location, ids: &[Option<usize>], f: &ScanFea
                 .map(|c| (c - p).norm())
                 .fold(f64::INFINITY, f64::min);
             e.corner_errors.push(d);
+            if let Some(c) = corners.iter().find(|c| (*c - p).norm() <= d) {
+                let r = p - c;
+                e.corner_nees
+                    .push((r.transpose() * pf.covariance().try_inverse().unwrap() * r)[(0, 0)]);
+            }
         }
     }
     e
