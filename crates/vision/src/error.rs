@@ -173,6 +173,42 @@ pub enum VisionError {
     },
 
     // ---- vertical edges and rays (edges/) ----
+    /// The image is smaller than the detector's minimum side (px).
+    #[error("image {width}x{height} is too small for edge detection (minimum side {min} px)")]
+    ImageTooSmall {
+        /// Image width (px).
+        width: u32,
+        /// Image height (px).
+        height: u32,
+        /// Minimum accepted side (px).
+        min: u32,
+    },
+    /// An image type the edge detector does not accept (it takes 8/16-bit grey or colour).
+    #[error("unsupported image type {color} for edge detection")]
+    UnsupportedImage {
+        /// The image's colour type, as `image` names it.
+        color: String,
+    },
+    /// An edge-detector or triangulation option is outside its documented range.
+    #[error("edge option {name} = {value} is out of range")]
+    InvalidEdgeOption {
+        /// The option's name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A value feeding the edge / ray computations is NaN or infinite.
+    #[error("non-finite value in {what}")]
+    NonFiniteEdgeInput {
+        /// What held it.
+        what: &'static str,
+    },
+    /// Rays that cannot be triangulated (parallel or fewer than two).
+    #[error("degenerate triangulation: {reason}")]
+    DegenerateTriangulation {
+        /// Why.
+        reason: &'static str,
+    },
 
     // ---- shared ----
     /// An error of the SPmodel layer (invalid covariance, …).
