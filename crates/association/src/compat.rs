@@ -199,18 +199,19 @@ impl CompatibilityMatrix {
             impossible: 0,
             alpha: gate.alpha(),
         };
-        for &i in observations {
-            if i >= no {
-                return Err(AssocError::InvalidPairing {
-                    observation: i,
-                    feature: 0,
-                    reason: "observation index out of range",
-                });
-            }
+        if let Some(&i) = observations.iter().find(|&&i| i >= no) {
+            return Err(AssocError::InvalidPairing {
+                observation: i,
+                feature: 0,
+                reason: "observation index out of range",
+            });
+        }
+        let kept = model.pre_gate_all(observations, p, gate);
+        for (&i, feats) in observations.iter().zip(&kept) {
+            out.pre_gated += nf.saturating_sub(feats.len());
             let mut list = Vec::new();
-            for j in 0..nf {
-                if !model.pre_gate(i, j, p, gate) {
-                    out.pre_gated += 1;
+            for &j in feats {
+                if j >= nf {
                     continue;
                 }
                 let Some(lin) = model.linearize(i, j)? else {
@@ -232,6 +233,41 @@ impl CompatibilityMatrix {
             out.candidates[i] = list;
         }
         Ok(out)
+    }
+
+    /// Checks the invariants the strategies rely on (the fields are public): feature
+    /// indices in range, no feature twice per observation, `S` of size m × m.
+    ///
+    /// # Errors
+    /// [`AssocError::InvalidPairing`] naming the offending entry.
+    pub fn validate(&self) -> Result<()> {
+        for (i, cs) in self.candidates.iter().enumerate() {
+            for (k, c) in cs.iter().enumerate() {
+                let bad = |reason| AssocError::InvalidPairing {
+                    observation: i,
+                    feature: c.feature,
+                    reason,
+                };
+                if c.feature >= self.num_features {
+                    return Err(bad("feature index out of range"));
+                }
+                if cs[..k].iter().any(|o| o.feature == c.feature) {
+                    return Err(bad("feature listed twice"));
+                }
+                let m = c.lin.dim();
+                if m == 0 || c.s.nrows() != m || c.s.ncols() != m {
+                    return Err(bad("innovation covariance of the wrong size"));
+                }
+                if c.lin
+                    .h
+                    .iter()
+                    .any(|b| b.offset + b.width() > self.state_dim || b.block.nrows() != m)
+                {
+                    return Err(bad("Jacobian block outside the state"));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Number of observations.
@@ -267,6 +303,7 @@ impl CompatibilityMatrix {
         p: &DMatrix<f64>,
         pairs: &[(usize, usize)],
     ) -> Result<(DVector<f64>, DMatrix<f64>, Vec<&Candidate>)> {
+        self.validate()?;
         if p.nrows() != self.state_dim || p.ncols() != self.state_dim {
             return Err(AssocError::DimensionMismatch {
                 what: "state covariance",

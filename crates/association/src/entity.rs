@@ -172,13 +172,25 @@ impl EntityModel {
     /// [`crate::Relinearized`]).
     ///
     /// # Errors
-    /// [`AssocError::DimensionMismatch`] if `delta` is not of dimension `state_dim`.
+    /// [`AssocError::DimensionMismatch`] if `delta` is not of dimension `state_dim`;
+    /// [`AssocError::InvalidModel`] if a state block lies beyond the state.
     pub fn shifted(&self, delta: &nalgebra::DVector<f64>) -> Result<EntityModel> {
         if delta.len() != self.state_dim {
             return Err(AssocError::DimensionMismatch {
                 what: "state correction",
                 expected: self.state_dim,
                 found: delta.len(),
+            });
+        }
+        let bad_offset = self.robot_offset.is_some_and(|o| o + 3 > self.state_dim)
+            || self.features.iter().any(|f| {
+                f.offset
+                    .is_some_and(|o| o + f.entity.kind.dof() > self.state_dim)
+            });
+        if bad_offset {
+            return Err(AssocError::InvalidModel {
+                what: "state block beyond the state",
+                index: 0,
             });
         }
         let mut out = self.clone();
@@ -226,6 +238,108 @@ impl EntityModel {
     }
 }
 
+/// Per-observation part of the pre-gate: `x̂_ER = ⊖x̂_RE` with its rotation.
+struct ObsPre<'a> {
+    o: &'a UncertainLocation,
+    x_er: Location,
+    c: f64,
+    s: f64,
+}
+
+impl<'a> ObsPre<'a> {
+    fn new(o: &'a UncertainLocation) -> Self {
+        let x_er = o.loc.inverse();
+        Self {
+            o,
+            x_er,
+            c: x_er.phi.cos(),
+            s: x_er.phi.sin(),
+        }
+    }
+}
+
+/// Per-feature part of the pre-gate: `x̂_RG` and the state (and a priori) part of the bound
+/// on `tr S`, which depends on the feature only.
+struct FeaturePre {
+    kind: EntityKind,
+    x_rg: Location,
+    bound: f64,
+}
+
+impl EntityModel {
+    /// The per-feature part of the pre-gate, or `None` if an offset is out of range (the
+    /// full test then reports it).
+    fn feature_pre(&self, f: &MapFeature, p: &DMatrix<f64>) -> Option<FeaturePre> {
+        let x_rg = self.x_wr.relative(&f.entity.loc);
+        // Column norms: H_R (1, 1, √(1+|t_RG|²)); H_G ≤ 1 each.
+        let t_rg = x_rg.x * x_rg.x + x_rg.y * x_rg.y;
+        let dof_g = f.entity.kind.dof();
+        let mut bound = 0.0;
+        let mut idx: [(usize, f64); 6] = [(0, 0.0); 6];
+        let mut k = 0;
+        if let Some(r0) = self.robot_offset {
+            idx[0] = (r0, 1.0);
+            idx[1] = (r0 + 1, 1.0);
+            idx[2] = (r0 + 2, (1.0 + t_rg).sqrt());
+            k = 3;
+        }
+        if let Some(g0) = f.offset {
+            for c in 0..dof_g.min(3) {
+                idx[k] = (g0 + c, 1.0);
+                k += 1;
+            }
+        } else {
+            bound += weighted_abs(&f.entity.cov, &[1.0; 3][..dof_g.min(3)]);
+        }
+        for &(a, va) in &idx[..k] {
+            for &(b, vb) in &idx[..k] {
+                bound += p.get((a, b))?.abs() * va * vb;
+            }
+        }
+        Some(FeaturePre {
+            kind: f.entity.kind,
+            x_rg,
+            bound,
+        })
+    }
+
+    /// The pre-gate of one pair from its two precomputed parts.
+    fn pair_passes(&self, op: &ObsPre<'_>, fp: &FeaturePre, gate: &ChiSquareGate) -> bool {
+        let ek = op.o.kind;
+        let Ok(rows) = pairing_rows(ek, fp.kind) else {
+            return true;
+        };
+        // x̂_EG = x̂_ER ⊕ x̂_RG.
+        let (xr, yr) = (fp.x_rg.x, fp.x_rg.y);
+        let x = op.x_er.x + op.c * xr - op.s * yr;
+        let y = op.x_er.y + op.s * xr + op.c * yr;
+        if self.options.require_in_front
+            && ek == EntityKind::Edge
+            && fp.kind == EntityKind::Point
+            && x <= 0.0
+        {
+            return false;
+        }
+        let v = [
+            x,
+            y,
+            cps_spmodel::normalize_angle(op.x_er.phi + fp.x_rg.phi),
+        ];
+        let f2: f64 = rows.iter().map(|&r| v[r] * v[r]).sum();
+        // G_E: selected columns of (1, 1, √(1+|t_EG|²)).
+        let t_eg = x * x + y * y;
+        let mut ve = [0.0; 3];
+        let de = ek.rows().len();
+        for (r, &c) in ek.rows().iter().enumerate() {
+            ve[r] = if c == 2 { (1.0 + t_eg).sqrt() } else { 1.0 };
+        }
+        let bound = fp.bound + weighted_abs(&op.o.cov, &ve[..de]);
+        let thr = gate.threshold(rows.len());
+        // NaN keeps the pair (the full test reports it).
+        f2.is_nan() || bound.is_nan() || f2 <= thr * bound * (1.0 + 1e-9)
+    }
+}
+
 /// `vᵀ |C| v` (an upper bound of `tr(J C Jᵀ)` when `v` bounds the column norms of J).
 fn weighted_abs(c: &DMatrix<f64>, v: &[f64]) -> f64 {
     let mut s = 0.0;
@@ -253,77 +367,49 @@ impl PairingModel for EntityModel {
     }
 
     fn pre_gate(&self, i: usize, j: usize, p: &DMatrix<f64>, gate: &ChiSquareGate) -> bool {
-        if !self.options.pre_gate {
+        if !self.options.pre_gate || p.nrows() != self.state_dim || p.ncols() != self.state_dim {
             return true;
         }
-        let Ok((o, f)) = self.get(i, j) else {
+        let (Some(o), Some(f)) = (self.observations.get(i), self.features.get(j)) else {
             return true; // let linearize report the error
         };
-        let Ok(rows) = pairing_rows(o.kind, f.entity.kind) else {
-            return true;
-        };
-        if p.nrows() != self.state_dim || p.ncols() != self.state_dim {
-            return true;
+        match self.feature_pre(f, p) {
+            Some(fp) => self.pair_passes(&ObsPre::new(o), &fp, gate),
+            None => true,
         }
-        let x_rg = self.x_wr.relative(&f.entity.loc);
-        let x_eg = o.loc.inverse().compose(&x_rg);
-        if self.options.require_in_front
-            && o.kind == EntityKind::Edge
-            && f.entity.kind == EntityKind::Point
-            && x_eg.x <= 0.0
-        {
-            return false;
+    }
+
+    fn pre_gate_all(
+        &self,
+        observations: &[usize],
+        p: &DMatrix<f64>,
+        gate: &ChiSquareGate,
+    ) -> Vec<Vec<usize>> {
+        let nf = self.features.len();
+        if !self.options.pre_gate || p.nrows() != self.state_dim || p.ncols() != self.state_dim {
+            return observations.iter().map(|_| (0..nf).collect()).collect();
         }
-        let v = x_eg.to_vector();
-        let f2: f64 = rows
+        // Per-feature work once, shared by all observations.
+        let feats: Vec<Option<FeaturePre>> = self
+            .features
             .iter()
-            .map(|&r| {
-                let x = if r == 2 {
-                    cps_spmodel::normalize_angle(v[r])
-                } else {
-                    v[r]
+            .map(|f| self.feature_pre(f, p))
+            .collect();
+        observations
+            .iter()
+            .map(|&i| {
+                let Some(o) = self.observations.get(i) else {
+                    return (0..nf).collect();
                 };
-                x * x
+                let op = ObsPre::new(o);
+                feats
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, fp)| fp.as_ref().is_none_or(|fp| self.pair_passes(&op, fp, gate)))
+                    .map(|(j, _)| j)
+                    .collect()
             })
-            .sum();
-        // Column norms: H_R (1, 1, √(1+|t_RG|²)); H_G ≤ 1 each; G_E: selected columns of
-        // (1, 1, √(1+|t_EG|²)).
-        let t_rg = x_rg.x * x_rg.x + x_rg.y * x_rg.y;
-        let t_eg = x_eg.x * x_eg.x + x_eg.y * x_eg.y;
-        let col_e = |c: usize| if c == 2 { (1.0 + t_eg).sqrt() } else { 1.0 };
-        let dof_g = f.entity.kind.dof();
-        let mut bound = 0.0;
-        // State part: the robot and (if in the state) the feature, cross terms included.
-        let mut idx: [(usize, f64); 6] = [(0, 0.0); 6];
-        let mut k = 0;
-        if let Some(r0) = self.robot_offset {
-            idx[0] = (r0, 1.0);
-            idx[1] = (r0 + 1, 1.0);
-            idx[2] = (r0 + 2, (1.0 + t_rg).sqrt());
-            k = 3;
-        }
-        if let Some(g0) = f.offset {
-            for c in 0..dof_g {
-                idx[k] = (g0 + c, 1.0);
-                k += 1;
-            }
-        } else {
-            bound += weighted_abs(&f.entity.cov, &[1.0; 3][..dof_g.min(3)]);
-        }
-        for &(a, va) in &idx[..k] {
-            for &(b, vb) in &idx[..k] {
-                bound += p[(a, b)].abs() * va * vb;
-            }
-        }
-        let mut ve = [0.0; 3];
-        let de = o.kind.rows().len();
-        for (r, &c) in o.kind.rows().iter().enumerate() {
-            ve[r] = col_e(c);
-        }
-        bound += weighted_abs(&o.cov, &ve[..de]);
-        let thr = gate.threshold(rows.len());
-        // Keep NaN cases (the full test will report them).
-        f2.is_nan() || f2 <= thr * bound * (1.0 + 1e-9) || bound.is_nan()
+            .collect()
     }
 
     fn linearize(&self, i: usize, j: usize) -> Result<Option<Linearization>> {

@@ -150,6 +150,7 @@ pub fn jcbb(
             found: if p.nrows() != n { p.nrows() } else { p.ncols() },
         });
     }
+    compat.validate()?;
     let mut search = Search::new(compat, p, gate, options);
     search.visit(0);
     let mut pairing = vec![None; compat.num_observations()];

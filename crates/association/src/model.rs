@@ -163,6 +163,25 @@ pub trait PairingModel {
         true
     }
 
+    /// The features that pass [`PairingModel::pre_gate`] for each observation listed (one
+    /// list per entry of `observations`, by increasing feature index). The default tests
+    /// pair by pair; override it to share per-feature work across observations.
+    fn pre_gate_all(
+        &self,
+        observations: &[usize],
+        p: &DMatrix<f64>,
+        gate: &ChiSquareGate,
+    ) -> Vec<Vec<usize>> {
+        observations
+            .iter()
+            .map(|&i| {
+                (0..self.num_features())
+                    .filter(|&j| self.pre_gate(i, j, p, gate))
+                    .collect()
+            })
+            .collect()
+    }
+
     /// The linearised pairing of observation i with feature j, or `None` when the pairing
     /// is geometrically impossible (e.g. a map point behind the camera).
     ///

@@ -22,6 +22,7 @@ pub fn nearest_neighbour(
     p: &DMatrix<f64>,
     gate: &ChiSquareGate,
 ) -> Result<Hypothesis> {
+    compat.validate()?;
     let mut all: Vec<(f64, usize, usize)> = compat
         .candidates
         .iter()

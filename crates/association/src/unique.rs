@@ -145,6 +145,7 @@ impl UniqueCandidate {
                 found: compat.num_features,
             });
         }
+        compat.validate()?;
         self.alpha = gate.alpha();
         // For each remaining observation: its compatible unused features.
         let mut sole: Vec<(usize, usize)> = Vec::new();

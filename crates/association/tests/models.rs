@@ -253,6 +253,12 @@ proptest! {
         p[(0, 0)] = s_xy * s_xy; p[(1, 1)] = s_xy * s_xy; p[(2, 2)] = s_phi * s_phi;
         p[(0, 1)] = 0.3 * s_xy * s_xy; p[(1, 0)] = p[(0, 1)];
         if in_state { p[(0, 3)] = 0.2 * s_xy * s_g; p[(3, 0)] = p[(0, 3)]; }
+        let all: Vec<usize> = (0..seeds.len()).collect();
+        let batch = model.pre_gate_all(&all, &p, &gate);
+        for i in 0..seeds.len() {
+            let single: Vec<usize> = (0..seeds.len()).filter(|&j| model.pre_gate(i, j, &p, &gate)).collect();
+            prop_assert_eq!(&batch[i], &single);
+        }
         for i in 0..seeds.len() {
             for j in 0..seeds.len() {
                 let Some(lin) = model.linearize(i, j).unwrap() else {

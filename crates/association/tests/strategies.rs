@@ -342,4 +342,15 @@ fn wrong_sizes_are_errors() {
     ));
     let mut uc = UniqueCandidate::new(2, 5);
     assert!(uc.round(&compat, &robot_cov(0.3, 0.03), &gate).is_err());
+    // A tampered matrix (public fields) is reported, not a panic.
+    let mut bad_compat = compat.clone();
+    bad_compat.candidates[0][0].feature = 99;
+    let p = robot_cov(0.3, 0.03);
+    assert!(matches!(
+        jcbb(&bad_compat, &p, &gate, &JcbbOptions::default()),
+        Err(AssocError::InvalidPairing { .. })
+    ));
+    assert!(nearest_neighbour(&bad_compat, &p, &gate).is_err());
+    let mut uc = UniqueCandidate::new(5, 5);
+    assert!(uc.round(&bad_compat, &p, &gate).is_err());
 }
