@@ -255,9 +255,9 @@ proptest! {
         if in_state { p[(0, 3)] = 0.2 * s_xy * s_g; p[(3, 0)] = p[(0, 3)]; }
         let all: Vec<usize> = (0..seeds.len()).collect();
         let batch = model.pre_gate_all(&all, &p, &gate);
-        for i in 0..seeds.len() {
+        for (i, kept) in batch.iter().enumerate() {
             let single: Vec<usize> = (0..seeds.len()).filter(|&j| model.pre_gate(i, j, &p, &gate)).collect();
-            prop_assert_eq!(&batch[i], &single);
+            prop_assert_eq!(kept, &single);
         }
         for i in 0..seeds.len() {
             for j in 0..seeds.len() {
