@@ -205,6 +205,27 @@ impl<R: BufRead> CarmenReader<R> {
         })
     }
 
+    /// Only the laser records, each with the odometry of the latest `ODOM` line before it
+    /// filled in when its own message carries none (ROBOTLASER1, RAWLASER; FLASER keeps its
+    /// own odometry triple).
+    pub fn lasers_with_odometry(self) -> impl Iterator<Item = Result<LaserRecord>> {
+        let mut last: Option<Location> = None;
+        self.filter_map(move |r| match r {
+            Ok(CarmenRecord::Laser(mut l)) => {
+                if l.odometry.is_none() {
+                    l.odometry = last;
+                }
+                Some(Ok(l))
+            }
+            Ok(CarmenRecord::Odom(o)) => {
+                last = Some(o.odometry);
+                None
+            }
+            Ok(CarmenRecord::Param { .. }) => None,
+            Err(e) => Some(Err(e)),
+        })
+    }
+
     fn parse_line(&mut self) -> Result<Option<CarmenRecord>> {
         let line = self.line;
         let text = self.buf.trim();
@@ -557,6 +578,19 @@ mod tests {
         // Reading goes on after a bad line.
         let r = read("ODOM 1 2\nODOM 1 2 3 0 0 0\nNEFF 3\n");
         assert!(r[0].is_err() && r[1].is_ok() && r.len() == 2);
+    }
+
+    #[test]
+    fn odometry_is_attached_to_lasers_without_it() {
+        let log = "ODOM 1 2 0.5 0 0 0 1 h 1\nRAWLASER1 0 0 1 0.5 20 0 0 2 1 1 0 2 h 2\n\
+                   ODOM 3 4 0.1 0 0 0 3 h 3\nRAWLASER1 0 0 1 0.5 20 0 0 2 1 1 0 4 h 4\n";
+        let l: Vec<_> = CarmenReader::new(log.as_bytes())
+            .lasers_with_odometry()
+            .collect::<Result<_>>()
+            .unwrap();
+        assert_eq!(l.len(), 2);
+        assert_relative_eq!(l[0].odometry.unwrap().x, 1.0);
+        assert_relative_eq!(l[1].odometry.unwrap().y, 4.0);
     }
 
     #[test]

@@ -103,7 +103,8 @@ pub struct SegmentationOptions {
     pub min_points: usize,
     /// Shortest segment (m, ≥ 0). Default 0.1.
     pub min_length: f64,
-    /// Reweighting iterations of the weighted line fit (0–10). Default 2.
+    /// Reweighting iterations of the weighted line fit (0–10). Default 1 (a second pass changes
+    /// nothing measurable).
     pub fit_iterations: usize,
     /// Smallest angle between consecutive segments for a corner (rad, in (0, π/2)).
     /// Default 20°.
@@ -132,7 +133,7 @@ impl Default for SegmentationOptions {
             max_incidence: 80f64.to_radians(),
             min_points: 10,
             min_length: 0.2,
-            fit_iterations: 2,
+            fit_iterations: 1,
             corner_min_angle: 20f64.to_radians(),
             corner_max_distance: 0.3,
             door_min_depth: 0.02,

@@ -195,3 +195,24 @@ fn golden_mit_csail() {
 fn golden_intel() {
     golden(INTEL, 20);
 }
+
+/// Each segment's edge covariance `C_E` and its (ρ, α) line agree with the SPmodel's own
+/// conversion (`Line::from_edge`), on every segment of the real scans.
+#[test]
+fn edge_and_line_agree_with_spmodel_conversion() {
+    let recs = load(INTEL);
+    let mut seg = Segmenter::new(SegmentationOptions::default()).unwrap();
+    let mut n = 0;
+    for r in &recs {
+        for s in &seg.segment(&r.scan).unwrap().segments {
+            let l = cps_spmodel::Line::from_edge(&s.segment.edge)
+                .unwrap()
+                .normalized();
+            assert!((l.rho - s.line.rho).abs() < 1e-9);
+            assert!(cps_spmodel::normalize_angle(l.alpha - s.line.alpha).abs() < 1e-9);
+            assert!((l.cov - s.line.cov).abs().max() < 1e-12);
+            n += 1;
+        }
+    }
+    assert!(n > 100);
+}
