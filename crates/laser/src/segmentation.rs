@@ -13,7 +13,10 @@
 //!    group's (averaged) end points are smoothed by a moving average of
 //!    [`SegmentationOptions::split_window`] points; the group is split at the point where
 //!    `|d̄ᵢ| / τᵢ` is largest if it exceeds 1, with
-//!    `τᵢ = max(split_distance, split_sigmas·σᵣ(rᵢ)/√w)`. Smoothing is what lets a 3 cm step
+//!    `τᵢ = max(split_distance, split_sigmas·σᵣ(rᵢ)/√w)`; a step test (difference of the
+//!    mean distances of the `step_window` points before and after a point) runs alongside.
+//!    A candidate whose two sides fit one line (the χ² test of step 5) is noise and is not
+//!    split. Smoothing is what lets a 3 cm step
 //!    (a door leaf set back in its frame) be found under 1 cm noise without splitting
 //!    straight walls at noise peaks.
 //! 4. **Weighted least-squares line fit** per piece (Pfister, Roumeliotis & Burdick 2003,
@@ -822,8 +825,19 @@ impl Segmenter {
                 }
             };
             let (k, rd, rs) = self.worst_point(pts, s, e, line, noise);
-            if rd.max(rs) > 1.0 {
-                let k = k.clamp(s + 1, e - 1);
+            let k = k.clamp(s + 1, e - 1);
+            // A candidate whose two sides fit one line (χ²) is a noise excursion: splitting
+            // there would bias both pieces, so the piece is kept whole.
+            let noise_split = rd.max(rs) > 1.0
+                && match (fit_line(pts, s, k, 0), fit_line(pts, k + 1, e, 0)) {
+                    (Some(a), Some(b)) => {
+                        k + 1 - s >= self.options.min_points
+                            && e - k >= self.options.min_points
+                            && self.compatible(&a, &b)
+                    }
+                    _ => false,
+                };
+            if rd.max(rs) > 1.0 && !noise_split {
                 self.stack.push((k + 1, e));
                 self.stack.push((s, k));
             } else {
