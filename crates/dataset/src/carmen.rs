@@ -11,14 +11,16 @@
 //! drops it.
 //!
 //! One step per laser scan. The odometric location is the log's odometry pose; the true
-//! (reference) location comes from [`CarmenReference`]. Times are the logger timestamps
-//! relative to the first imported scan; the manifest's `time_origin` is the first scan's
+//! (reference) location comes from [`CarmenReference`]. A log with both FLASER and
+//! ROBOTLASER1 keeps the more frequent kind. Times are the logger timestamps (else the IPC
+//! timestamps, else the scan index) relative to the first imported scan; a time earlier than
+//! the previous scan's is held at the previous one (counted in [`CarmenStats::times_held`]); the manifest's `time_origin` is the first scan's
 //! IPC (Unix) time unless the log printed it rounded (`1.13486e+09` in corrected logs).
 
 use std::path::{Path, PathBuf};
 
 use cps_laser::LaserError;
-use cps_laser::carmen::{CarmenOptions, CarmenReader};
+use cps_laser::carmen::{CarmenOptions, CarmenReader, LaserMessage};
 use cps_laser::scan::BeamAngles;
 use cps_spmodel::{Location, normalize_angle};
 use serde::{Deserialize, Serialize};
@@ -91,12 +93,17 @@ pub struct CarmenStats {
     pub scans_in_log: usize,
     /// RAWLASER scans skipped (no pose).
     pub raw_laser_skipped: usize,
+    /// Scans of the less frequent of FLASER / ROBOTLASER1 skipped, in a log with both.
+    pub other_laser_skipped: usize,
     /// Steps written.
     pub steps: usize,
     /// Steps with a reference pose.
     pub steps_with_reference: usize,
     /// Reference poses (join rows or corrected scans) that matched no scan.
     pub unmatched_references: usize,
+    /// Scans whose time was earlier than the previous scan's: their time is set to the
+    /// previous one (the scan order is kept).
+    pub times_held: usize,
 }
 
 /// One laser scan of a log, as the importer needs it.
@@ -112,12 +119,26 @@ struct RawScan {
     logger: f64,
     /// Beam geometry: (first angle, increment, min range, max range, laser in R).
     geometry: (f64, f64, f64, f64, Location),
+    /// ROBOTLASER1 (else FLASER).
+    robot_laser: bool,
 }
 
 #[derive(Debug, Default)]
 struct Log {
     scans: Vec<RawScan>,
     raw_laser_skipped: usize,
+    other_laser_skipped: usize,
+}
+
+/// Whether two scans' geometries agree up to the printing precision of the logs (ROBOTLASER1
+/// prints the laser and robot poses separately, so the derived offset jitters slightly).
+fn same_geometry(a: &(f64, f64, f64, f64, Location), b: &(f64, f64, f64, f64, Location)) -> bool {
+    (a.0 - b.0).abs() < 1e-6
+        && (a.1 - b.1).abs() < 1e-9
+        && (a.2 - b.2).abs() < 1e-6
+        && (a.3 - b.3).abs() < 1e-6
+        && (a.4.x - b.4.x).hypot(a.4.y - b.4.y) < 0.01
+        && normalize_angle(a.4.phi - b.4.phi).abs() < 0.01
 }
 
 fn laser_error(path: &Path, e: &LaserError) -> DatasetError {
@@ -169,8 +190,15 @@ fn parse_log(path: &Path, text: &str, options: &CarmenImportOptions) -> Result<L
                 rec.scan.max_range,
                 rec.scan.x_rs,
             ),
+            robot_laser: rec.message == LaserMessage::RobotLaser1,
         });
     }
+    // A log with both FLASER and ROBOTLASER1 (the same laser, twice): keep the more frequent.
+    let n_robot = log.scans.iter().filter(|s| s.robot_laser).count();
+    let keep_robot = 2 * n_robot > log.scans.len();
+    let before = log.scans.len();
+    log.scans.retain(|s| s.robot_laser == keep_robot);
+    log.other_laser_skipped = before - log.scans.len();
     Ok(log)
 }
 
@@ -278,6 +306,7 @@ pub fn import_carmen(
     let mut stats = CarmenStats {
         scans_in_log: log.scans.len(),
         raw_laser_skipped: log.raw_laser_skipped,
+        other_laser_skipped: log.other_laser_skipped,
         ..CarmenStats::default()
     };
     let refs = reference_poses(log_path, &log, reference, options, &mut stats)?;
@@ -298,7 +327,7 @@ pub fn import_carmen(
     let beams = s0.ranges.len();
     for &k in &keep {
         let s = &log.scans[k];
-        if s.ranges.len() != beams || s.geometry != s0.geometry {
+        if s.ranges.len() != beams || !same_geometry(&s.geometry, &s0.geometry) {
             return Err(DatasetError::invalid(
                 log_path,
                 format!("line {}", s.line),
@@ -369,18 +398,21 @@ pub fn import_carmen(
         angle_sigma: options.angle_sigma,
     });
     let mut ds = Dataset::new(m);
-    // Logger times when the log has them, else IPC times.
-    let clock = |s: &RawScan| {
+    // Logger times when the log has them, else IPC times, else the scan index.
+    let clock = |k: usize| {
+        let s = &log.scans[k];
         if s0.logger.is_finite() {
             s.logger
-        } else {
+        } else if s0.ipc.is_finite() {
             s.ipc
+        } else {
+            k as f64
         }
     };
-    let t0 = clock(s0);
+    let t0 = clock(k0);
     for &k in &keep {
         let s = &log.scans[k];
-        let time = clock(s) - t0;
+        let time = clock(k) - t0;
         if !time.is_finite() {
             return Err(DatasetError::invalid(
                 log_path,
@@ -388,13 +420,15 @@ pub fn import_carmen(
                 "scan without a timestamp",
             ));
         }
-        if ds.trajectory.last().is_some_and(|last| time < last.time) {
-            return Err(DatasetError::invalid(
-                log_path,
-                format!("line {}", s.line),
-                format!("time {} goes backwards", clock(s)),
-            ));
-        }
+        // Logs occasionally step back in time (4 times by up to 0.9 s in Intel): keep the
+        // scan order, hold the time.
+        let time = match ds.trajectory.last() {
+            Some(last) if time < last.time => {
+                stats.times_held += 1;
+                last.time
+            }
+            _ => time,
+        };
         let truth = refs[k].map(|x| Location::new(x.x, x.y, normalize_angle(x.phi)));
         let odometry = if corrected_only {
             truth.unwrap_or(s.odom)
@@ -418,12 +452,13 @@ pub fn import_carmen(
     stats.steps_with_reference = ds.trajectory.iter().filter(|s| s.truth.is_some()).count();
     ds.manifest.description = format!(
         "CARMEN log {}: {} of {} scans imported, {} with a reference pose; {} RAWLASER \
-         scans skipped; no-return threshold {} m",
+         scans skipped; {} backward time steps held; no-return threshold {} m",
         file_name(log_path),
         stats.steps,
         stats.scans_in_log,
         stats.steps_with_reference,
         stats.raw_laser_skipped,
+        stats.times_held,
         max_range
     );
     ds.validate()?;
@@ -473,6 +508,46 @@ mod tests {
         assert!((start + pi / 2.0).abs() < 1e-15 && (inc - pi / 360.0).abs() < 1e-15);
         assert!((maxr - 50.0).abs() < 1e-15);
         assert!((x_rs.x - 0.25).abs() < 1e-15);
+    }
+
+    #[test]
+    fn mixed_laser_messages_keep_the_majority_and_tolerate_pose_jitter() {
+        let rl = |x: f64, t: f64| {
+            format!(
+                "ROBOTLASER1 0 -1.5707963 3.1415927 0.0174533 81.9 0.01 0 3 1.0 2.0 3.0 0 \
+                 {} 0.0 0.0 {x} 0.0 0.0 0 0 0.5 0.5 0.0 {} host {t}\n",
+                x + 0.1 + 0.0004 * t,
+                1e9 + t
+            )
+        };
+        let text = rl(0.0, 1.0)
+            + &rl(0.5, 2.0)
+            + "FLASER 3 1.0 2.0 3.0 0 0 0 0 0 0 1e9 h 2.5\n"
+            + &rl(1.0, 3.0);
+        let l = log(&text).unwrap();
+        assert_eq!(l.scans.len(), 3);
+        assert_eq!(l.other_laser_skipped, 1);
+        assert!(same_geometry(&l.scans[0].geometry, &l.scans[2].geometry));
+    }
+
+    #[test]
+    fn backward_times_are_held() {
+        let dir = std::env::temp_dir().join(format!("cps-dataset-carmen-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("back.log");
+        let fl = |x: f64, t: f64| format!("FLASER 2 1.0 2.0 {x} 0 0 {x} 0 0 {} h {t}\n", 1e9 + t);
+        std::fs::write(
+            &p,
+            fl(0.0, 1.0) + &fl(0.1, 2.0) + &fl(0.2, 1.5) + &fl(0.3, 3.0),
+        )
+        .unwrap();
+        let (ds, st) =
+            import_carmen(&p, &CarmenReference::None, &CarmenImportOptions::default()).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(st.times_held, 1);
+        let t: Vec<f64> = ds.trajectory.iter().map(|s| s.time).collect();
+        assert_eq!(t, vec![0.0, 1.0, 1.0, 2.0]);
+        assert_eq!(ds.manifest.time_origin, Some(1e9 + 1.0));
     }
 
     #[test]

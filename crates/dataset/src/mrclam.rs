@@ -7,6 +7,8 @@
 //! second column is a *barcode*, mapped to a subject id with `Barcodes.dat` (subjects 1–5 are
 //! robots, 6–20 landmarks); barcodes in no table (e.g. 34) are misreads and are dropped.
 //!
+//! Rows out of time order (none in dataset 6) are sorted, and counted in [`MrclamStats`].
+//!
 //! Steps: one step at every distinct measurement time (so a measurement's time equals its
 //! step's), plus fill-in steps so that no two steps are more than
 //! [`MrclamOptions::max_step_period`] apart. Odometric locations integrate the (v, ω) samples,
@@ -79,6 +81,9 @@ pub struct MrclamStats {
     pub unknown_barcodes: usize,
     /// Steps without a true location (Vicon gap).
     pub steps_without_truth: usize,
+    /// Rows whose time was earlier than the previous row's (the files are then sorted by
+    /// time, stably).
+    pub out_of_order_rows: usize,
 }
 
 /// Parsed rows of a text file: (1-based line, values).
@@ -129,18 +134,13 @@ fn as_id(path: &Path, line: usize, v: f64) -> Result<u32> {
     }
 }
 
-/// Checks that times never decrease.
-fn check_sorted(path: &Path, r: &[(usize, Vec<f64>)]) -> Result<()> {
-    for w in r.windows(2) {
-        if w[1].1[0] < w[0].1[0] {
-            return Err(DatasetError::invalid(
-                path,
-                format!("line {}", w[1].0),
-                "time goes backwards",
-            ));
-        }
+/// Sorts rows by time (stable); returns how many rows were out of order.
+fn sort_by_time(r: &mut [(usize, Vec<f64>)]) -> usize {
+    let out = r.windows(2).filter(|w| w[1].1[0] < w[0].1[0]).count();
+    if out > 0 {
+        r.sort_by(|a, b| a.1[0].total_cmp(&b.1[0]));
     }
-    Ok(())
+    out
 }
 
 /// Linear interpolation of the Vicon track at absolute time `t`.
@@ -212,12 +212,13 @@ pub fn import_mrclam(dir: &Path, options: &MrclamOptions) -> Result<(Dataset, Mr
     let (bpath, barcodes) = load(dir, "Barcodes.dat", 2)?;
     let (lpath, landmarks) = load(dir, "Landmark_Groundtruth.dat", 5)?;
     let n = o.robot;
-    let (gpath, gt) = load(dir, &format!("Robot{n}_Groundtruth.dat"), 4)?;
-    let (odpath, odo) = load(dir, &format!("Robot{n}_Odometry.dat"), 3)?;
-    let (mpath, meas) = load(dir, &format!("Robot{n}_Measurement.dat"), 4)?;
-    check_sorted(&gpath, &gt)?;
-    check_sorted(&odpath, &odo)?;
-    check_sorted(&mpath, &meas)?;
+    let (gpath, mut gt) = load(dir, &format!("Robot{n}_Groundtruth.dat"), 4)?;
+    let (odpath, mut odo) = load(dir, &format!("Robot{n}_Odometry.dat"), 3)?;
+    let (mpath, mut meas) = load(dir, &format!("Robot{n}_Measurement.dat"), 4)?;
+    let mut stats = MrclamStats {
+        out_of_order_rows: sort_by_time(&mut gt) + sort_by_time(&mut odo) + sort_by_time(&mut meas),
+        ..MrclamStats::default()
+    };
 
     let mut subject_of_barcode = HashMap::new();
     for (line, r) in &barcodes {
@@ -249,7 +250,6 @@ pub fn import_mrclam(dir: &Path, options: &MrclamOptions) -> Result<(Dataset, Mr
     }
 
     // Measurements in the window, grouped by time.
-    let mut stats = MrclamStats::default();
     let mut groups: BTreeMap<u64, Vec<(u32, u32, f64, f64)>> = BTreeMap::new();
     for (line, r) in &meas {
         let t = r[0];
@@ -426,6 +426,18 @@ mod tests {
         let mut s = Location::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
         advance(&mut s, 2.0, 0.0, 1.5);
         assert!(s.distance(&Location::new(0.0, 3.0, std::f64::consts::FRAC_PI_2)) < 1e-12);
+    }
+
+    #[test]
+    fn rows_are_sorted_by_time() {
+        let mut r = vec![
+            (1, vec![2.0]),
+            (2, vec![1.0]),
+            (3, vec![1.0]),
+            (4, vec![3.0]),
+        ];
+        assert_eq!(sort_by_time(&mut r), 1);
+        assert_eq!(r.iter().map(|x| x.0).collect::<Vec<_>>(), vec![2, 3, 1, 4]);
     }
 
     #[test]

@@ -152,3 +152,33 @@ fn wrong_inputs_are_refused() {
     .unwrap_err();
     assert!(matches!(e, DatasetError::MissingFile { .. }));
 }
+
+#[test]
+fn intel_corrected_subset_of_cps_laser() {
+    // The laser crate's subset (data/laser/): 200 FLASER scans of 180 beams at 1°.
+    let log = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/laser/intel-corrected-first200.log.gz"
+    ));
+    let (ds, st) = import_carmen(
+        &log,
+        &CarmenReference::LogPoses,
+        &CarmenImportOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(st.steps, 200);
+    assert_eq!(st.steps_with_reference, 200);
+    let laser = ds.manifest.laser.as_ref().unwrap();
+    assert_eq!(laser.beams, 180);
+    assert!((laser.angle_increment - std::f64::consts::PI / 180.0).abs() < 1e-15);
+    // Intel's logger times are fine (32.9 s at the first scan → time 0).
+    assert!(ds.trajectory[0].time.abs() < 1e-12);
+    assert!(ds.trajectory[199].time > 10.0);
+    // 81.83 = no return.
+    let invalid = ds
+        .scans
+        .iter()
+        .flat_map(|s| &s.ranges)
+        .filter(|r| !laser.is_valid_range(**r));
+    assert!(invalid.count() > 0);
+}
