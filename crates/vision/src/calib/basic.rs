@@ -90,12 +90,12 @@ impl LeastSquaresProblem<f64, Dyn, U3> for ThreeParam<'_> {
 }
 
 /// Refines (f, Tz, κ1) from the linear estimate; returns them, the number of residual
-/// evaluations and the solver's termination reason.
+/// evaluations, the solver's termination reason and the final sum of squares / 2.
 pub(crate) fn refine_f_tz_kappa(
     lin: &LinearEstimate,
     world: &[Point3<f64>],
     settings: &WillsonLmSettings,
-) -> (Vector3<f64>, usize, String) {
+) -> (Vector3<f64>, usize, String, f64) {
     let problem = ThreeParam {
         r: lin.r,
         tx: lin.tx,
@@ -118,5 +118,6 @@ pub(crate) fn refine_f_tz_kappa(
         problem.x,
         report.number_of_evaluations,
         format!("{:?}", report.termination),
+        report.objective_function,
     )
 }

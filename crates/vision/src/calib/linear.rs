@@ -14,6 +14,10 @@ use crate::{Result, VisionError};
 /// a plane seen head-on, …).
 const MAX_CONDITION: f64 = 1e12;
 
+/// Smallest sine of the target plane's tilt against the image plane (0.5°) below which
+/// coplanar calibration is reported as degenerate.
+const MIN_TILT: f64 = 0.0087;
+
 /// The result of the linear stages: everything but the refinement of f, Tz, κ1.
 #[derive(Debug, Clone)]
 pub(crate) struct LinearEstimate {
@@ -138,6 +142,27 @@ fn approximate_f_tz(
     Ok((a[0], a[1]))
 }
 
+/// The other solution of the coplanar rotation (r3, r6, r7, r8 negated) with its linear
+/// f and Tz, when that f is positive (Tsai's sign test can pick the wrong one when the
+/// fixed image centre is off and the plane tilt is large).
+pub(crate) fn coplanar_alternative(
+    est: &LinearEstimate,
+    world: &[Point3<f64>],
+) -> Option<LinearEstimate> {
+    let mut r = est.r;
+    r[(0, 2)] = -r[(0, 2)];
+    r[(1, 2)] = -r[(1, 2)];
+    r[(2, 0)] = -r[(2, 0)];
+    r[(2, 1)] = -r[(2, 1)];
+    let (f, tz) = approximate_f_tz(&r, est.ty, world, &est.yd).ok()?;
+    (f > 0.0 && tz > 0.0).then(|| LinearEstimate {
+        r,
+        f,
+        tz,
+        ..est.clone()
+    })
+}
+
 /// Coplanar linear stages (Willson's `cc_compute_*`): the world points must have z = 0.
 pub(crate) fn coplanar(
     sensor: &SensorConstants,
@@ -239,6 +264,17 @@ pub(crate) fn coplanar(
         }
     }
     check_ty(ty, tz)?;
+    // a plane seen (nearly) head-on: r7, r8 vanish and f, Tz are not separable
+    let tilt = r[(2, 0)].hypot(r[(2, 1)]);
+    if tilt < MIN_TILT {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!(
+                "the target plane is seen head-on (tilt {:.3}°): f and Tz cannot be separated; \
+                 tilt the plane (Tsai recommends ≥ 30°)",
+                tilt.asin().to_degrees()
+            ),
+        });
+    }
     Ok(LinearEstimate {
         r,
         tx,
@@ -297,7 +333,7 @@ pub(crate) fn noncoplanar(
             ty = -ty;
         }
     }
-    // Willson keeps Tx = U4 Ty (Tsai: U4 Ty / sx); the basic method reproduces him.
+    // Willson keeps Tx = U4 Ty (Tsai: U4 Ty / sx); `willson_tx` reproduces him.
     let tx = u[3] * ty;
     let sx = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() * ty.abs();
     if !(sx.is_finite() && sx > 0.0) {

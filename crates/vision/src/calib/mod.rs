@@ -180,6 +180,13 @@ pub struct WillsonLmSettings {
     pub factor: f64,
     /// Residual evaluations allowed, per parameter + 1 (1000).
     pub patience: usize,
+    /// Keep Willson's Tx = U4·Ty in the non-coplanar linear stage (true, to reproduce
+    /// him); false applies Tsai's Tx = U4·Ty / sx, exact when sx ≠ 1.
+    pub willson_tx: bool,
+    /// Coplanar data: also refine the other rotation solution when its linear f is
+    /// positive and keep the better fit (true). Willson keeps the first one with f > 0;
+    /// the two agree whenever his choice is right.
+    pub try_both_rotations: bool,
 }
 
 impl Default for WillsonLmSettings {
@@ -191,6 +198,8 @@ impl Default for WillsonLmSettings {
             epsfcn: 1e-16,
             factor: 100.0,
             patience: 1000,
+            willson_tx: true,
+            try_both_rotations: true,
         }
     }
 }
@@ -211,7 +220,8 @@ pub struct FullOptions {
     pub gtol: f64,
     /// Residual evaluations allowed, per parameter + 1 (200).
     pub patience: usize,
-    /// Settings of the basic stage that starts the full optimisation.
+    /// Settings of the basic stage that starts the full optimisation (default: Willson's,
+    /// with Tsai's Tx = U4·Ty / sx).
     pub basic: WillsonLmSettings,
 }
 
@@ -224,7 +234,10 @@ impl Default for FullOptions {
             xtol: 1e-15,
             gtol: 1e-15,
             patience: 200,
-            basic: WillsonLmSettings::default(),
+            basic: WillsonLmSettings {
+                willson_tx: false,
+                ..WillsonLmSettings::default()
+            },
         }
     }
 }
@@ -275,12 +288,25 @@ fn basic_camera(
     coplanar: bool,
     settings: &WillsonLmSettings,
 ) -> Result<(Camera, usize, String)> {
-    let lin = if coplanar {
+    let mut lin = if coplanar {
         linear::coplanar(sensor, &points.world, &points.image)?
     } else {
         linear::noncoplanar(sensor, &points.world, &points.image)?
     };
-    let (x, evaluations, termination) = basic::refine_f_tz_kappa(&lin, &points.world, settings);
+    if !coplanar && !settings.willson_tx {
+        lin.tx /= lin.sx; // Tsai 1987, §III-C: Tx = U4 Ty / sx
+    }
+    let (mut x, mut evaluations, mut termination, obj) =
+        basic::refine_f_tz_kappa(&lin, &points.world, settings);
+    if coplanar
+        && settings.try_both_rotations
+        && let Some(alt) = linear::coplanar_alternative(&lin, &points.world)
+    {
+        let (xa, ea, ta, obj_a) = basic::refine_f_tz_kappa(&alt, &points.world, settings);
+        if obj_a < obj {
+            (x, evaluations, termination, lin) = (xa, ea, ta, alt);
+        }
+    }
     let mut s = *sensor;
     s.sx = lin.sx;
     // Willson reports the angles of R; the camera holds the rotation they define (for
@@ -407,6 +433,14 @@ fn full_single(
         sx: options.fit_sx && !coplanar,
     };
     let views = std::slice::from_ref(points);
+    let mut start = start;
+    if full::Bundle::new(std::slice::from_ref(&start), views, free)
+        .residuals_now()
+        .is_none()
+    {
+        // the basic κ1 folds some points (strong distortion): start undistorted
+        start.kappa1 = 0.0;
+    }
     let refined = full::refine(&[start], views, free, options, "full optimisation")?;
     let camera = refined.cameras[0].clone();
     let report = error_report(&camera, points)?;
