@@ -114,7 +114,7 @@ pub enum VisionError {
 
     // ---- calibration targets, rig, laser–camera calibration (target/, rig.rs) ----
     /// An image is empty or too small for the target detector (its size is given).
-    #[error("image of {width}x{height} pixels is too small for target detection (at least {min}x{min} needed)")]
+    #[error("image of {width}x{height} px too small for target detection (min {min}x{min})")]
     TargetImageTooSmall {
         /// Image width in pixels.
         width: u32,

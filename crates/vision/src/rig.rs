@@ -259,6 +259,67 @@ pub fn camera_in_robot(
     Ok((cam, ul))
 }
 
+/// The uncertain planar location `x_RC` of a camera in the robot frame from a Tsai
+/// calibration's own estimate and covariance: the view's pose (Willson's angles `Rx`, `Ry`,
+/// `Rz` and `Tx`, `Ty`, `Tz`, named with `suffix`, e.g. `""` for a single view or `"[2]"`)
+/// is relative to the pattern at `placement`. Unlike [`camera_in_robot`], the pose
+/// covariance is the calibration's marginal one, so it includes the uncertainty of the
+/// intrinsics (f, Cx, Cy, …) that the pose shares with them.
+///
+/// # Errors
+/// [`VisionError::Degenerate`] when the uncertainty lacks one of the pose parameters;
+/// [`VisionError::SpModel`] if the covariance is invalid.
+pub fn camera_in_robot_from_calibration(
+    camera: &Camera,
+    uncertainty: &crate::calib::ParameterUncertainty,
+    suffix: &str,
+    placement: &PatternPlacement,
+) -> Result<UncertainLocation> {
+    let names = ["Rx", "Ry", "Rz", "Tx", "Ty", "Tz"];
+    let mut idx = [0usize; 6];
+    for (k, n) in names.iter().enumerate() {
+        let full = format!("{n}{suffix}");
+        idx[k] = uncertainty
+            .names
+            .iter()
+            .position(|m| *m == full)
+            .ok_or_else(|| VisionError::Degenerate {
+                reason: format!("calibration uncertainty has no parameter {full}"),
+            })?;
+    }
+    let cpose = Matrix6::from_fn(|i, j| uncertainty.covariance[(idx[i], idx[j])]);
+    let rpy = camera.rpy();
+    let p0 = Vector6::new(rpy[0], rpy[1], rpy[2], camera.t.x, camera.t.y, camera.t.z);
+    let f = |p: &Vector6<f64>| {
+        let r = crate::camera::rotation_from_rpy(p[0], p[1], p[2]);
+        let l = camera_location_in_pattern(&r, &Vector3::new(p[3], p[4], p[5]));
+        Vector3::new(l.x, l.y, l.phi)
+    };
+    let mut jp = nalgebra::Matrix3x6::zeros();
+    for k in 0..6 {
+        let h = if k < 3 { 1e-7 } else { 1e-5 };
+        let mut a = p0;
+        let mut b = p0;
+        a[k] += h;
+        b[k] -= h;
+        let mut diff = f(&a) - f(&b);
+        diff[2] = normalize_angle(diff[2]);
+        jp.set_column(k, &(diff / (2.0 * h)));
+    }
+    let x_pc = camera_location_in_pattern(&camera.r, &camera.t);
+    let c_pc = jp * cpose * jp.transpose();
+    let x_rc = placement.x_rp.compose(&x_pc);
+    let j1 = cps_spmodel::j1_compose(&placement.x_rp, &x_pc);
+    let j2 = cps_spmodel::j2_compose(&placement.x_rp, &x_pc);
+    let c_add = j1 * placement.cov * j1.transpose() + j2 * c_pc * j2.transpose();
+    let c = additive_to_perturbation(&x_rc, &c_add);
+    Ok(UncertainLocation::centered(
+        x_rc,
+        EntityKind::Robot,
+        to_dmatrix(&c),
+    )?)
+}
+
 /// One calibrated camera of the rig.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RigCamera {

@@ -29,7 +29,7 @@ fn sensor() -> SensorConstants {
 }
 
 /// A camera at planar location `x_rc` (optical axis horizontal) and height `h`, seen
-/// relative to a pattern at `placement`: its (R, T) with p_c = R p_w + T.
+/// relative to a pattern at `placement`: its (R, T) with `p_c = R p_w + T`.
 fn camera_for(x_rc: &Location, h: f64, placement: &PatternPlacement) -> Camera {
     let (s, c) = x_rc.phi.sin_cos();
     // Rows: camera x (right), y (down), z (forward) in the robot frame.

@@ -41,7 +41,7 @@ fn rms(a: &[Point2<f64>], b: &[Point2<f64>]) -> f64 {
 }
 
 /// All 13 views are found, and the corners match the golden file (regenerate with
-/// `REGENERATE=1`) to 1e-3 px.
+/// `REGENERATE=1`) to 0.005 px (the refinement stops at steps below 0.01 px).
 #[test]
 fn all_13_found_and_golden() {
     let opts = ChessboardOptions::default();
@@ -72,7 +72,7 @@ fn all_13_found_and_golden() {
     for (k, (w, g)) in want.iter().zip(&all).enumerate() {
         for (a, b) in w.iter().zip(g) {
             assert!(
-                (a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3,
+                (a[0] - b[0]).abs() < 5e-3 && (a[1] - b[1]).abs() < 5e-3,
                 "{}: {a:?} vs {b:?}",
                 NAMES[k]
             );
@@ -207,4 +207,93 @@ fn tiny_images_and_non_images_are_typed_errors() {
         ChessboardTarget::new(9, 6, f64::NAN),
         Err(VisionError::InvalidTarget { .. })
     ));
+}
+
+fn calibrate_13(adaptive_window: bool) -> cps_vision::target::ImageCalibration {
+    use cps_vision::camera::SensorConstants;
+    use cps_vision::target::{CalibrationTarget, ImageCalibrationOptions, calibrate};
+    let images: Vec<GrayImage> = NAMES.iter().map(|n| image(n)).collect();
+    let target = CalibrationTarget::Chessboard(ChessboardTarget::new(9, 6, 25.0).unwrap());
+    // Pixel size 6 µm (unknown for this camera; it only scales f in mm).
+    let sensor = SensorConstants::new(640.0, 640.0, 0.006, 0.006, 320.0, 240.0, 1.0).unwrap();
+    let mut opts = ImageCalibrationOptions::default();
+    opts.chessboard.adaptive_window = adaptive_window;
+    let cal = calibrate(&images, &target, &sensor, &opts).unwrap();
+    let c = &cal.calibration.cameras[0];
+    let u = cal.calibration.uncertainty.as_ref().unwrap();
+    eprintln!(
+        "adaptive window {adaptive_window}: RMS {:.4} px; f = {:.4} mm = {:.2} px (σ {:.2} px); kappa1 = {:.4e}; \
+         centre ({:.2}, {:.2}) (σ {:.2}, {:.2}); outlier images {:?}",
+        cal.calibration.rms_px,
+        c.f,
+        c.f / 0.006,
+        u.std_of("f").unwrap() / 0.006,
+        c.kappa1,
+        c.sensor.cx,
+        c.sensor.cy,
+        u.std_of("Cx").unwrap(),
+        u.std_of("Cy").unwrap(),
+        cal.outlier_images
+    );
+    let per: Vec<String> = cal
+        .view_rms_px
+        .iter()
+        .enumerate()
+        .map(|(k, r)| format!("{} {:.2}", NAMES[cal.used[k]], r))
+        .collect();
+    eprintln!("  per view: {}", per.join(", "));
+    assert_eq!(cal.used.len(), 13);
+    // OpenCV: f = 536.07 px (σ 0.93), centre (342.37, 235.53) (σ 0.97, 1.07).
+    assert!((c.f / 0.006 - 536.07).abs() < 0.01 * 536.07);
+    assert!((c.sensor.cx - 342.37).abs() < 5.0 && (c.sensor.cy - 235.53).abs() < 5.0);
+    cal
+}
+
+/// Calibrating from the 13 views with Tsai's model (single κ1): the RMS is not worse than
+/// OpenCV's 0.408 px (5 distortion terms) by more than 10 %, f within 1 % of OpenCV's and
+/// the centre within 5 px. (Measured: 0.217 px; left02 fits at 0.19 px here, where
+/// OpenCV's corners give 1.22 px; see docs/targets.md.)
+#[test]
+fn calibration_13_views() {
+    let cal = calibrate_13(true);
+    let rms = cal.calibration.rms_px;
+    assert!(rms < 0.408 * 1.1, "RMS {rms}");
+    assert!(cal.view_rms_px.iter().all(|&r| r < 0.4));
+    // OpenCV's fixed window gives the same corners on these images (squares > 20 px).
+    let fixed = calibrate_13(false);
+    assert!((fixed.calibration.rms_px - rms).abs() < 0.01);
+}
+
+/// The outlier-view flag: left02's corners degraded by 1 px noise make it the flagged view.
+#[test]
+fn degraded_view_is_flagged() {
+    use cps_vision::calib::{CalibrationPoints, MultiViewOptions, calibrate_planar_views};
+    use cps_vision::camera::SensorConstants;
+    let target = ChessboardTarget::new(9, 6, 25.0).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let noise = Normal::new(0.0, 1.0).unwrap();
+    let views: Vec<CalibrationPoints> = NAMES
+        .iter()
+        .map(|n| {
+            let d = detect_chessboard(&image(n), &target, &ChessboardOptions::default()).unwrap();
+            let img = if *n == "left02" {
+                d.image_points
+                    .iter()
+                    .map(|p| {
+                        Point2::new(p.x + noise.sample(&mut rng), p.y + noise.sample(&mut rng))
+                    })
+                    .collect()
+            } else {
+                d.image_points
+            };
+            CalibrationPoints::new(d.world_points, img).unwrap()
+        })
+        .collect();
+    let sensor = SensorConstants::new(640.0, 640.0, 0.006, 0.006, 320.0, 240.0, 1.0).unwrap();
+    let cal = calibrate_planar_views(&sensor, &views, &MultiViewOptions::default()).unwrap();
+    eprintln!(
+        "degraded left02: RMS {:.3}, outliers {:?}",
+        cal.rms_px, cal.outlier_views
+    );
+    assert_eq!(cal.outlier_views, vec![1]);
 }

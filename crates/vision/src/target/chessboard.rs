@@ -26,7 +26,6 @@
 //!    image.
 
 use image::GrayImage;
-use imageproc::filter::gaussian_blur_f32;
 use nalgebra::{Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -57,6 +56,10 @@ pub struct ChessboardOptions {
     pub max_seeds: usize,
     /// Sub-pixel refinement (default: OpenCV's 11 × 11 window, 30 iterations, ε 0.01 px).
     pub subpix: SubPixOptions,
+    /// Shrink the refinement window to 0.45 × the distance to the nearest neighbouring
+    /// corner so that it never reaches the neighbours' edges (default `true`). `false`
+    /// reproduces OpenCV's fixed window, which biases corners of small squares.
+    pub adaptive_window: bool,
 }
 
 impl Default for ChessboardOptions {
@@ -70,6 +73,7 @@ impl Default for ChessboardOptions {
             max_candidates: 600,
             max_seeds: 40,
             subpix: SubPixOptions::default(),
+            adaptive_window: true,
         }
     }
 }
@@ -116,7 +120,7 @@ pub fn detect_chessboard(
     target.validate()?;
     check_image_size(image, 16)?;
     let raw = gray_to_f32(image);
-    let blurred = gaussian_blur_f32(&raw, opts.blur_sigma.max(0.3));
+    let blurred = gaussian_blur(&raw, opts.blur_sigma.max(0.3));
     let cands = candidates(&blurred, opts);
     if cands.len() < 9 {
         return Err(not_found(format!(
@@ -140,7 +144,11 @@ pub fn detect_chessboard(
                 dmin = dmin.min((q - p).norm());
             }
         }
-        let hw = ((0.45 * dmin).floor() as usize).clamp(2, opts.subpix.half_window.max(2));
+        let hw = if opts.adaptive_window {
+            ((0.45 * dmin).floor() as usize).clamp(2, opts.subpix.half_window.max(2))
+        } else {
+            opts.subpix.half_window.max(1)
+        };
         let so = SubPixOptions {
             half_window: hw,
             ..opts.subpix
@@ -158,6 +166,58 @@ pub fn detect_chessboard(
         cols: target.cols,
         rows: target.rows,
     })
+}
+
+/// Separable Gaussian smoothing (radius ⌈3σ⌉, borders clamped). Written here rather than
+/// taken from `imageproc::filter::gaussian_blur_f32` because this flat-slice version is
+/// about three times faster, which matters for the 5 ms budget.
+fn gaussian_blur(img: &GrayF32, sigma: f32) -> GrayF32 {
+    let (w, h) = img.dimensions();
+    let (wu, hu) = (w as usize, h as usize);
+    let r = (3.0 * sigma).ceil() as usize;
+    let mut k: Vec<f32> = (0..=2 * r)
+        .map(|i| {
+            let x = i as f32 - r as f32;
+            (-x * x / (2.0 * sigma * sigma)).exp()
+        })
+        .collect();
+    let sum: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= sum);
+    let src = img.as_raw();
+    let mut tmp = vec![0.0f32; wu * hu];
+    // Horizontal pass.
+    for y in 0..hu {
+        let row = &src[y * wu..(y + 1) * wu];
+        let out = &mut tmp[y * wu..(y + 1) * wu];
+        for (x, o) in out.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            if x >= r && x + r < wu {
+                let win = &row[x - r..=x + r];
+                for (a, b) in win.iter().zip(&k) {
+                    acc += a * b;
+                }
+            } else {
+                for (j, b) in k.iter().enumerate() {
+                    let xx = (x as i64 + j as i64 - r as i64).clamp(0, wu as i64 - 1) as usize;
+                    acc += row[xx] * b;
+                }
+            }
+            *o = acc;
+        }
+    }
+    // Vertical pass, row by row (cache friendly).
+    let mut dst = vec![0.0f32; wu * hu];
+    for y in 0..hu {
+        let out = &mut dst[y * wu..(y + 1) * wu];
+        for (j, b) in k.iter().enumerate() {
+            let yy = (y as i64 + j as i64 - r as i64).clamp(0, hu as i64 - 1) as usize;
+            let src_row = &tmp[yy * wu..(yy + 1) * wu];
+            for (o, a) in out.iter_mut().zip(src_row) {
+                *o += a * b;
+            }
+        }
+    }
+    GrayF32::from_raw(w, h, dst).unwrap_or_else(|| GrayF32::new(w, h))
 }
 
 fn not_found(reason: String) -> VisionError {
@@ -203,6 +263,17 @@ fn candidates(b: &GrayF32, opts: &ChessboardOptions) -> Vec<Candidate> {
                 continue;
             }
             // 3 × 3 first (cheap), then the full window; ties broken by scan order.
+            if resp[i - 1] >= r
+                || resp[i + 1] > r
+                || resp[i - w] >= r
+                || resp[i + w] > r
+                || resp[i - w - 1] >= r
+                || resp[i - w + 1] >= r
+                || resp[i + w - 1] > r
+                || resp[i + w + 1] > r
+            {
+                continue;
+            }
             let mut is_max = true;
             'win: for dy in -(nr as i64)..=(nr as i64) {
                 let yy = (y as i64 + dy) as usize;

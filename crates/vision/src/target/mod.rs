@@ -18,11 +18,16 @@
 //! thresholding, connected components): no crate of the ecosystem detects chessboards or
 //! square grids with sub-pixel accuracy without pulling in OpenCV.
 
+mod calibrate;
 mod chessboard;
 mod render;
 mod squares;
 mod subpix;
 
+pub use calibrate::{
+    CalibrationTarget, ImageCalibration, ImageCalibrationOptions, ThreePositionCalibration,
+    calibrate, calibrate_files, calibrate_three_positions, combine_positions,
+};
 pub use chessboard::{ChessboardOptions, detect_chessboard};
 pub use render::{RenderOptions, render_target};
 pub use squares::{SquareGridOptions, SquareGridTarget, detect_square_grid};

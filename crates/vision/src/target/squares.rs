@@ -506,12 +506,7 @@ fn grid_size(g: &SqGrid) -> (usize, usize) {
 /// The row-major list of (quad, transform) for the target's order; the transform maps
 /// target (col, row) directions to image directions and is used to name each quad's
 /// corners: `(u, v)` unit image vectors of increasing col and row.
-fn order(
-    g: &SqGrid,
-    quads: &[Quad],
-    cols: usize,
-    rows: usize,
-) -> Vec<Placed> {
+fn order(g: &SqGrid, quads: &[Quad], cols: usize, rows: usize) -> Vec<Placed> {
     // The 8 symmetries of the index lattice: (c, r) → M (c, r) with M a signed permutation.
     let mats: [[i64; 4]; 8] = [
         [1, 0, 0, 1],
@@ -581,12 +576,7 @@ fn order(
 }
 
 /// Mean image gap between neighbouring squares in pixels (from the square sides).
-fn image_gap(
-    ordered: &[Placed],
-    quads: &[Quad],
-    _cols: usize,
-    gap_ratio: f64,
-) -> f64 {
+fn image_gap(ordered: &[Placed], quads: &[Quad], _cols: usize, gap_ratio: f64) -> f64 {
     let mut side = 0.0;
     let mut n = 0.0;
     for &(i, _) in ordered {
