@@ -728,8 +728,9 @@ pub fn format_images(images: &[ImageRecord]) -> String {
 /// Parses `images.csv` (`path` is used in errors only).
 ///
 /// # Errors
-/// [`DatasetError::Parse`] naming the line.
+/// [`DatasetError::Parse`] naming the line (also for a last line without a line end).
 pub fn parse_images(path: &Path, text: &str) -> Result<Vec<ImageRecord>> {
+    crate::io::check_complete(path, text)?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h.trim() == IMAGES_HEADER => {}

@@ -121,3 +121,16 @@ pub(crate) fn check_finite(path: &Path, at: &str, field: &str, v: f64) -> Result
         Err(DatasetError::non_finite(path, at, field))
     }
 }
+
+/// Refuses a text file whose last line has no line end: it was cut (a writer that crashed
+/// or a partial copy), and its last number may be silently shortened.
+pub(crate) fn check_complete(path: &Path, text: &str) -> Result<()> {
+    if !text.is_empty() && !text.ends_with('\n') {
+        return Err(DatasetError::parse(
+            path,
+            text.lines().count(),
+            "truncated file: the last line has no line end",
+        ));
+    }
+    Ok(())
+}

@@ -48,6 +48,7 @@ pub fn format_landmarks(ms: &[RangeBearing]) -> String {
 /// # Errors
 /// [`DatasetError::Parse`] / [`DatasetError::NonFinite`] naming the line.
 pub fn parse_landmarks(path: &Path, text: &str) -> Result<Vec<RangeBearing>> {
+    crate::io::check_complete(path, text)?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h.trim() == LANDMARKS_HEADER => {}

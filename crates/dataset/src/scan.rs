@@ -60,8 +60,9 @@ pub fn format_scans(path: &Path, scans: &[ScanRecord]) -> Result<String> {
 /// Parses `laser.jsonl` (`path` is used in errors only).
 ///
 /// # Errors
-/// [`DatasetError::Parse`] naming the line.
+/// [`DatasetError::Parse`] naming the line (also for a last line without a line end).
 pub fn parse_scans(path: &Path, text: &str) -> Result<Vec<ScanRecord>> {
+    crate::io::check_complete(path, text)?;
     let mut scans = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         if raw.trim().is_empty() {

@@ -73,8 +73,10 @@ fn parse_loc(path: &Path, line: usize, name: &str, f: &[&str]) -> Result<Option<
 ///
 /// # Errors
 /// [`DatasetError::Parse`] naming the line for a wrong header, a wrong number of fields, a
-/// step index out of order or a bad number; [`DatasetError::NonFinite`] for NaN/∞.
+/// step index out of order, a bad number or a last line without a line end (a cut file);
+/// [`DatasetError::NonFinite`] for NaN/∞.
 pub fn parse_trajectory(path: &Path, text: &str) -> Result<Vec<Step>> {
+    crate::io::check_complete(path, text)?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h.trim() == TRAJECTORY_HEADER => {}

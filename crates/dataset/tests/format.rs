@@ -554,3 +554,113 @@ fn conversions_to_the_sensor_crates() {
     assert!((d.y * (1.0 + m.kappa1 * r2) - yu).abs() < 1e-9);
     assert_eq!(TsaiCamera::from_vision(&v), *m);
 }
+
+fn finite() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        -1e3..1e3f64,
+        any::<f64>().prop_filter("finite", |v| v.is_finite()),
+        Just(0.0),
+        Just(-0.0),
+        Just(f64::MIN_POSITIVE),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+    /// Random datasets (map, trajectory with missing locations, scans, landmarks) survive
+    /// write → load bit for bit, and writing the loaded copy gives the same bytes.
+    #[test]
+    fn random_datasets_round_trip(
+        edges in proptest::collection::vec((finite(), finite(), 0.0..1.0f64, -1.0..1.0f64, 0.0..1.0f64), 0..8),
+        steps in proptest::collection::vec((0.0..10.0f64, finite(), finite(), -3.0..3.0f64, 0u8..4), 1..12),
+        beams in 1usize..40,
+        seed in any::<u64>(),
+    ) {
+        let mut ds = full_dataset(0);
+        ds.manifest.cameras.clear();
+        ds.calibration.clear();
+        ds.images.clear();
+        ds.landmarks.clear();
+        ds.manifest.laser.as_mut().unwrap().beams = beams;
+        ds.map.vertical_edges = edges.iter().enumerate().map(|(i, &(x, y, a, b, c))| {
+            // L·Lᵀ is symmetric PSD.
+            let (l11, l21, l22) = (a, b * a, c);
+            VerticalEdge {
+                id: i as u32 * 3,
+                kind: EdgeKind::DoorFrame,
+                position: [x, y],
+                covariance: [[l11 * l11, l11 * l21], [l11 * l21, l21 * l21 + l22 * l22]],
+                true_position: None,
+                barcode: (i % 2 == 1).then_some(i as u32),
+            }
+        }).collect();
+        let mut t = 0.0;
+        for (k, &(dt, x, y, phi, mask)) in steps.iter().enumerate() {
+            t += dt;
+            let l = Location::new(x, y, phi);
+            ds.push_step(Step {
+                time: t,
+                nominal: (mask & 1 == 1).then_some(l),
+                odometry: Location::new(y, x, -phi),
+                truth: (mask & 2 == 2).then_some(l),
+            });
+            let r = (seed.rotate_left(k as u32) % 1000) as f64 / 7.0;
+            ds.scans.push(ScanRecord {
+                step: k,
+                time: t,
+                ranges: (0..beams).map(|i| r + i as f64 / 3.0).collect(),
+                intensities: None,
+            });
+            if let Some(e) = ds.map.vertical_edges.first() {
+                ds.landmarks.push(RangeBearing {
+                    step: k, time: t, landmark: e.id, barcode: None, range: x, bearing: phi,
+                });
+            }
+        }
+        let a = tempfile::tempdir().unwrap();
+        ds.write(a.path()).unwrap();
+        let back = Dataset::load(a.path()).unwrap();
+        prop_assert_eq!(&back, &ds);
+        let b = tempfile::tempdir().unwrap();
+        back.write(b.path()).unwrap();
+        for f in [MANIFEST_FILE, MAP_FILE, TRAJECTORY_FILE, LASER_FILE, LANDMARKS_FILE] {
+            prop_assert_eq!(fs::read(a.path().join(f)).unwrap(), fs::read(b.path().join(f)).unwrap());
+        }
+    }
+}
+
+#[test]
+fn truncated_files_are_parse_errors() {
+    // A file cut in the middle of a line (e.g. a crash of a writer that was not atomic).
+    let dir = written(4);
+    edit(dir.path(), TRAJECTORY_FILE, |s| s[..s.len() - 9].to_owned());
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::Parse {
+            line: 5,
+            path,
+            message,
+        } => {
+            assert!(path.ends_with(TRAJECTORY_FILE));
+            assert!(message.contains("truncated"), "{message}");
+        }
+        e => panic!("{e}"),
+    }
+    let dir = written(4);
+    edit(dir.path(), LASER_FILE, |s| s[..s.len() - 40].to_owned());
+    match Dataset::load(dir.path()).unwrap_err() {
+        DatasetError::Parse { line: 4, path, .. } => assert!(path.ends_with(LASER_FILE)),
+        e => panic!("{e}"),
+    }
+    let dir = written(4);
+    edit(dir.path(), MAP_FILE, |s| s[..s.len() / 2].to_owned());
+    assert!(matches!(
+        Dataset::load(dir.path()).unwrap_err(),
+        DatasetError::Parse { .. }
+    ));
+    let dir = written(4);
+    edit(dir.path(), MANIFEST_FILE, |_| String::new());
+    assert!(matches!(
+        Dataset::load(dir.path()).unwrap_err(),
+        DatasetError::Parse { .. }
+    ));
+}
