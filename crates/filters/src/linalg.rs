@@ -62,8 +62,12 @@ pub(crate) struct DiagBlock {
 /// The fused SPmap covariance correction, in one pass over the lower triangle:
 ///
 /// ```text
-/// P ← J (P − W Wᵀ) Jᵀ,   J = blockdiag(blocks) (identity elsewhere)
+/// P ← J (P − W Wᵀ) Jᵀ,   J = diag(d) · blockdiag(blocks) (identity elsewhere)
 /// ```
+///
+/// The diagonal `d` (length n, or `None` for all ones) carries the blocks whose Jacobian is
+/// diagonal (edges: the dy row scaled by cos dφ); `blocks` the others (the robot's rotation),
+/// which must not overlap the entries of `d` that differ from 1.
 ///
 /// Only the lower triangle of `p` is read and written (it is the authoritative half; the
 /// upper triangle outside the diagonal tiles is left stale — see [`mirror_lower`]).
@@ -73,6 +77,7 @@ pub(crate) struct DiagBlock {
 pub(crate) fn fused_correction(
     p: &mut DMatrix<f64>,
     w: &DMatrix<f64>,
+    diag: Option<&[f64]>,
     blocks: &[DiagBlock],
     boundaries: &[usize],
 ) {
@@ -108,6 +113,16 @@ pub(crate) fn fused_correction(
         for c in j0..j1 {
             for i in (c + 1)..j1 {
                 ps[c + i * n] = ps[i + c * n];
+            }
+        }
+        // 2a. The diagonal part of J: P[i, c] ← d_i d_c P[i, c] (vectorised, one sweep).
+        if let Some(d) = diag {
+            for c in j0..j1 {
+                let dc = d[c];
+                let col = &mut ps[c * n + j0..(c + 1) * n];
+                for (x, di) in col.iter_mut().zip(&d[j0..n]) {
+                    *x *= di * dc;
+                }
             }
         }
         // 2. Rows: P[rows_a, c] ← J_a P[rows_a, c] for the blocks at or below the tile.

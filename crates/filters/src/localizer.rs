@@ -53,7 +53,7 @@ pub struct EifReport {
     pub iterations: usize,
     /// Norm of the last correction step.
     pub last_step: f64,
-    /// The correction applied, `x̂_WR,old ⊖ ⊕ x̂_WR,new` (robot frame).
+    /// The correction applied, `⊖x̂_WR,old ⊕ x̂_WR,new` (in the old robot frame).
     pub correction: Location,
 }
 

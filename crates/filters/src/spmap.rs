@@ -756,16 +756,19 @@ impl SpMap {
             .collect::<Result<Vec<_>>>()?;
         let (f, a, s) = self.stack(&lins);
         let gain = kalman_gain(&a, &s, &f)?;
-        let blocks = self.center_locations(&gain.correction);
+        let (diag, blocks) = self.center_locations(&gain.correction);
+        let diag = diag.as_deref();
         let bounds = self.boundaries();
         match self.options.covariance_form {
             // One fused pass: C ← J (C − W Wᵀ) Jᵀ.
-            CovarianceForm::Symmetric => fused_correction(&mut self.cov, &gain.w, &blocks, &bounds),
+            CovarianceForm::Symmetric => {
+                fused_correction(&mut self.cov, &gain.w, diag, &blocks, &bounds)
+            }
             CovarianceForm::Joseph => {
                 mirror_lower(&mut self.cov);
                 correct_covariance(&mut self.cov, &a, &gain, CovarianceForm::Joseph)?;
                 let none = DMatrix::zeros(self.cov.nrows(), 0);
-                fused_correction(&mut self.cov, &none, &blocks, &bounds);
+                fused_correction(&mut self.cov, &none, diag, &blocks, &bounds);
             }
         }
         let d2 = gain.d2;
@@ -779,10 +782,16 @@ impl SpMap {
     }
 
     /// Folds the estimated perturbations `delta` into the locations and returns the
-    /// non-identity blocks of the centering Jacobian `J` (the covariance is then mapped to
-    /// `J C Jᵀ` by the caller).
-    fn center_locations(&mut self, delta: &DVector<f64>) -> Vec<DiagBlock> {
+    /// centering Jacobian `J = diag(d) · blockdiag(blocks)`: the diagonal blocks (edges:
+    /// diag(cos dφ, 1); points: the identity) as the vector `d` (None if all ones), the
+    /// others (the robot's rotation by −dφ) as blocks. The covariance is then mapped to
+    /// `J C Jᵀ` by the caller.
+    // Exact comparisons with 1 and 0 on purpose: only exact identities are skipped.
+    #[allow(clippy::float_cmp)]
+    fn center_locations(&mut self, delta: &DVector<f64>) -> (Option<Vec<f64>>, Vec<DiagBlock>) {
+        let n = self.cov.nrows();
         let mut blocks = Vec::new();
+        let mut diag: Option<Vec<f64>> = None;
         let d_r = Location::new(delta[0], delta[1], delta[2]);
         self.robot = self.robot.compose(&d_r);
         let j_r = j2_compose(&d_r.inverse(), &d_r);
@@ -803,14 +812,20 @@ impl SpMap {
             f.loc = f.loc.compose(&d);
             let jf = j2_compose(&d.inverse(), &d);
             let mut jb = Matrix3::zeros();
-            let mut id = Matrix3::zeros();
+            let mut diagonal = true;
             for (a, &ra) in rows.iter().enumerate() {
-                id[(a, a)] = 1.0;
                 for (b, &rb) in rows.iter().enumerate() {
                     jb[(a, b)] = jf[(ra, rb)];
+                    diagonal &= a == b || jb[(a, b)] == 0.0;
                 }
             }
-            if jb != id {
+            if diagonal {
+                for a in 0..rows.len() {
+                    if jb[(a, a)] != 1.0 {
+                        diag.get_or_insert_with(|| vec![1.0; n])[off + a] = jb[(a, a)];
+                    }
+                }
+            } else {
                 blocks.push(DiagBlock {
                     off,
                     dof: rows.len(),
@@ -818,7 +833,7 @@ impl SpMap {
                 });
             }
         }
-        blocks
+        (diag, blocks)
     }
 
     /// State indices where the entity blocks start (robot at 0).
