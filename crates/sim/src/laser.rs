@@ -143,3 +143,110 @@ pub fn simulate_scan(
         kinds,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Stream, rng_for};
+    use crate::scenario::{AreaSpec, Scenario, WorldSpec};
+    use approx::assert_abs_diff_eq;
+
+    fn room() -> World {
+        World::build(&WorldSpec {
+            wall_height: 2.8,
+            free: vec![AreaSpec {
+                rect: [0.0, 0.0, 6.0, 4.0],
+                repeat: 1,
+                step: [0.0, 0.0],
+            }],
+            solid: vec![],
+            opening: vec![],
+            door: vec![],
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn noise_free_ranges_equal_the_analytic_distance() {
+        let world = room();
+        let spec = LaserSpec {
+            range_sigma: 0.0,
+            range_resolution: 0.0,
+            mixed_pixel_probability: 0.0,
+            spurious_probability: 0.0,
+            ..LaserSpec::default()
+        };
+        // robot at (2, 1.5, 30°), laser 0.2 m ahead of it
+        let x_wr = Location::new(2.0, 1.5, 30f64.to_radians());
+        let x_wl = x_wr.compose(&Location::new(0.2, 0.0, 0.0));
+        let mut rng = rng_for(1, Stream::Laser, 0);
+        let scan = simulate_scan(&world, &spec, &x_wl, &mut rng);
+        assert_eq!(scan.ranges.len(), 361);
+        for (i, &r) in scan.ranges.iter().enumerate() {
+            let a = x_wl.phi + scan.angle(i);
+            let (c, s) = (a.cos(), a.sin());
+            let (o, p) = (x_wl.x, x_wl.y);
+            let tx = if c > 0.0 { (6.0 - o) / c } else { -o / c };
+            let ty = if s > 0.0 { (4.0 - p) / s } else { -p / s };
+            assert_abs_diff_eq!(r, tx.min(ty), epsilon = 1e-9);
+            assert_eq!(scan.kinds[i], BeamKind::Normal);
+        }
+        assert_abs_diff_eq!(scan.angle(180), 0.0, epsilon = 1e-12);
+        assert_abs_diff_eq!(scan.angle_increment, 0.5f64.to_radians(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn range_noise_and_outliers_match_the_configuration() {
+        let sc = Scenario::cps_lab().unwrap();
+        let world = World::build(&sc.world).unwrap();
+        let spec = LaserSpec {
+            range_resolution: 0.0,
+            ..sc.laser.clone()
+        };
+        let (mut n, mut sum, mut sum2) = (0usize, 0.0, 0.0);
+        let (mut beams, mut spurious, mut mixed) = (0usize, 0usize, 0usize);
+        for k in 0..120u64 {
+            let x = 1.0 + (k % 12) as f64;
+            let x_wl = Location::new(x, 5.1, k as f64 * 0.7);
+            let mut rng = rng_for(9, Stream::Laser, k);
+            let scan = simulate_scan(&world, &spec, &x_wl, &mut rng);
+            for ((&r, &t), &kind) in scan.ranges.iter().zip(&scan.true_ranges).zip(&scan.kinds) {
+                beams += 1;
+                match kind {
+                    BeamKind::Normal => {
+                        let e = r - t;
+                        n += 1;
+                        sum += e;
+                        sum2 += e * e;
+                    }
+                    BeamKind::Spurious => spurious += 1,
+                    BeamKind::Mixed => {
+                        mixed += 1;
+                        assert!(r.is_finite() && r > 0.0);
+                    }
+                    BeamKind::NoReturn => assert!(t > spec.max_range - 0.1 || !t.is_finite()),
+                }
+            }
+        }
+        let mean = sum / n as f64;
+        let sd = (sum2 / n as f64 - mean * mean).sqrt();
+        println!(
+            "laser: n = {n}, mean {mean:.5}, sd {sd:.5}; spurious {spurious}/{beams}, mixed {mixed}"
+        );
+        // sd of the sample sd ≈ σ/√(2n) ≈ 0.3 %; allow 2 %
+        assert!((sd / spec.range_sigma - 1.0).abs() < 0.02, "sd {sd}");
+        assert!(
+            mean.abs() < 4.0 * spec.range_sigma / (n as f64).sqrt(),
+            "mean {mean}"
+        );
+        // spurious returns: binomial, 5σ band
+        let p = spec.spurious_probability;
+        let expect = p * beams as f64;
+        let band = 5.0 * (expect * (1.0 - p)).sqrt();
+        assert!(
+            (spurious as f64 - expect).abs() < band,
+            "{spurious} vs {expect}"
+        );
+        assert!(mixed > 0, "mixed pixels appear at depth jumps");
+    }
+}

@@ -48,6 +48,8 @@ pub struct RayTables {
     az: Vec<f64>,
     /// Slope at row boundary j − ½ of column i: `slope[j·w + i]`, decreasing in j.
     slope: Vec<f64>,
+    /// (cos, sin) of the azimuth midway between the column boundaries of pixel (i, j).
+    mid_dir: Vec<(f64, f64)>,
     /// Smallest and largest azimuth over the image.
     az_min: f64,
     az_max: f64,
@@ -78,6 +80,13 @@ impl RayTables {
                 slope.push(-b / (1.0 + a * a).sqrt());
             }
         }
+        let mut mid_dir = Vec::with_capacity(w * h);
+        for j in 0..h {
+            for i in 0..w {
+                let m = 0.5 * (az[j * (w + 1) + i] + az[j * (w + 1) + i + 1]);
+                mid_dir.push((m.cos(), m.sin()));
+            }
+        }
         let az_min = az.iter().copied().fold(f64::INFINITY, f64::min);
         let az_max = az.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         Self {
@@ -85,6 +94,7 @@ impl RayTables {
             h,
             az,
             slope,
+            mid_dir,
             az_min,
             az_max,
         }
@@ -272,6 +282,7 @@ pub(crate) fn render_intensity(
     );
     let (w, h) = (tables.w, tables.h);
     let mut out = vec![0.0f32; w * h];
+    let (hs, hc) = heading.sin_cos();
     for j in 0..h {
         let az_row = &tables.az[j * (w + 1)..(j + 1) * (w + 1)];
         let s_top_row = &tables.slope[j * w..(j + 1) * w];
@@ -290,9 +301,14 @@ pub(crate) fn render_intensity(
                 let p1 = sp.a1.min(hi);
                 let frac = if width > 0.0 { (p1 - p0) / width } else { 1.0 };
                 if frac > 0.0 {
-                    let mid = 0.5 * (p0 + p1);
-                    let (sn, cs) = (heading + mid).sin_cos();
-                    let d = Vector2::new(cs, sn);
+                    let d = if sp.a0 <= lo && sp.a1 >= hi {
+                        // the whole pixel: the tabulated mid-azimuth direction, rotated
+                        let (mc, ms) = tables.mid_dir[j * w + i];
+                        Vector2::new(hc * mc - hs * ms, hs * mc + hc * ms)
+                    } else {
+                        let (sn, cs) = (heading + 0.5 * (p0 + p1)).sin_cos();
+                        Vector2::new(cs, sn)
+                    };
                     acc +=
                         frac * sample(world, shader, sp.wall, &c, &d, h_cam, wall_h, s_top, s_bot);
                 }
@@ -433,4 +449,157 @@ pub(crate) fn render_image(
     let mut buf = render_intensity(world, shader, camera, tables, x_wr);
     blur(&mut buf, tables.w, tables.h, spec.blur_sigma);
     to_gray(&buf, tables.w, tables.h, spec.noise_sigma, rng)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::visible_edges;
+    use crate::rng::{Stream, rng_for};
+    use crate::scenario::Scenario;
+    use crate::trajectory;
+
+    struct Setup {
+        sc: Scenario,
+        world: World,
+        cam: SimCamera,
+        tables: RayTables,
+        truths: Vec<Location>,
+    }
+
+    fn setup() -> Setup {
+        let sc = Scenario::cps_lab().unwrap();
+        let world = World::build(&sc.world).unwrap();
+        let rig = sc.cameras.clone().unwrap();
+        let mount = rig.cameras.iter().find(|c| c.name == "central").unwrap();
+        let cam = SimCamera::new(mount, &rig.intrinsics).unwrap();
+        let tables = RayTables::new(&cam);
+        let traj = trajectory::build(&sc.trajectory, &sc.odometry, &world, 3).unwrap();
+        let truths = traj.steps.iter().step_by(9).map(|s| s.truth).collect();
+        Setup {
+            sc,
+            world,
+            cam,
+            tables,
+            truths,
+        }
+    }
+
+    /// The column where the camera model puts a vertical line of azimuth `theta` (camera
+    /// frame, rad) on image row `v`: bisection on the back-projected azimuth.
+    fn predicted_column(cam: &SimCamera, v: f64, theta: f64) -> f64 {
+        let az = |u: f64| {
+            let d = cam.model.back_project(&Point2::new(u, v));
+            -(d.x / d.z).atan()
+        };
+        let (mut lo, mut hi) = (-0.5, f64::from(cam.intrinsics.width) - 0.5);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if az(mid) > theta { lo = mid } else { hi = mid }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// Measures the edge positions (sub-pixel, from the area under the step) at row `v`;
+    /// returns (predicted, measured) pairs for the clean, isolated edges.
+    fn measure(s: &Setup, spec: &RenderSpec, half: i64) -> Vec<(f64, f64)> {
+        let shader = Shader::new(spec, s.world.wall_height);
+        let (w, h) = s.cam.size();
+        let (w, h) = (w as usize, h as usize);
+        let v = 255usize;
+        let mut out = Vec::new();
+        for x_wr in &s.truths {
+            let mut buf = render_intensity(&s.world, &shader, &s.cam, &s.tables, x_wr);
+            blur(&mut buf, w, h, spec.blur_sigma);
+            let row = &buf[v * w..(v + 1) * w];
+            let x_wc = s.cam.x_wc(x_wr);
+            let vis = visible_edges(&s.world, &s.cam, x_wr);
+            let cols: Vec<f64> = vis
+                .iter()
+                .map(|e| {
+                    let q = x_wc.inverse_transform_point(&s.world.edges[e.edge].position);
+                    predicted_column(&s.cam, v as f64, q.y.atan2(q.x))
+                })
+                .collect();
+            for (k, &u) in cols.iter().enumerate() {
+                let isolated = cols
+                    .iter()
+                    .enumerate()
+                    .all(|(m, &o)| m == k || (o - u).abs() > (2 * half + 2) as f64);
+                let c = u.round() as i64;
+                let (il, ir) = (c - half, c + half);
+                if !isolated || il < 1 || ir as usize + 1 >= w {
+                    continue;
+                }
+                let (il, ir) = (il as usize, ir as usize);
+                let (vl, vr) = (f64::from(row[il]), f64::from(row[ir]));
+                let flat = (f64::from(row[il - 1]) - vl).abs() < 1e-4
+                    && (f64::from(row[ir + 1]) - vr).abs() < 1e-4;
+                if !flat || (vl - vr).abs() < 0.02 {
+                    continue;
+                }
+                let area: f64 = (il + 1..ir)
+                    .map(|i| (f64::from(row[i]) - vr) / (vl - vr))
+                    .sum();
+                out.push((u, il as f64 + 0.5 + area));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn vertical_edges_fall_at_the_predicted_column() {
+        let s = setup();
+        for blur_sigma in [0.0, 0.7] {
+            let spec = RenderSpec {
+                texture_amplitude: 0.0,
+                noise_sigma: 0.0,
+                blur_sigma,
+                ..s.sc.render.clone()
+            };
+            let half = if blur_sigma > 0.0 { 5 } else { 2 };
+            let pairs = measure(&s, &spec, half);
+            assert!(pairs.len() >= 15, "only {} edges measured", pairs.len());
+            let worst = pairs
+                .iter()
+                .map(|(p, m)| (p - m).abs())
+                .fold(0.0f64, f64::max);
+            println!(
+                "blur {blur_sigma}: {} edges, worst |Δu| = {worst:.4} px",
+                pairs.len()
+            );
+            assert!(worst < 0.1, "worst column error {worst} px");
+        }
+    }
+
+    #[test]
+    fn image_noise_has_the_configured_sigma() {
+        let s = setup();
+        let spec = s.sc.render.clone();
+        let shader = Shader::new(&spec, s.world.wall_height);
+        let (w, h) = s.cam.size();
+        let (w, h) = (w as usize, h as usize);
+        let mut buf = render_intensity(&s.world, &shader, &s.cam, &s.tables, &s.truths[1]);
+        blur(&mut buf, w, h, spec.blur_sigma);
+        let mut rng = rng_for(5, Stream::Camera, 0);
+        let noisy = to_gray(&buf, w, h, spec.noise_sigma, &mut rng);
+        let (mut n, mut sum, mut sum2) = (0usize, 0.0, 0.0);
+        for (p, &v) in noisy.as_raw().iter().zip(&buf) {
+            let clean = f64::from(v) * 255.0;
+            if !(10.0..245.0).contains(&clean) {
+                continue;
+            }
+            let d = f64::from(*p) - clean;
+            n += 1;
+            sum += d;
+            sum2 += d * d;
+        }
+        let mean = sum / n as f64;
+        let var = sum2 / n as f64 - mean * mean;
+        // quantisation adds 1/12 grey level²
+        let expect = spec.noise_sigma.powi(2) + 1.0 / 12.0;
+        println!("image noise: n = {n}, mean {mean:.4}, var {var:.4} (expected {expect:.4})");
+        assert!(mean.abs() < 0.02, "mean {mean}");
+        assert!((var / expect - 1.0).abs() < 0.03, "var {var} vs {expect}");
+    }
 }

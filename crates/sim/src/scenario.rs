@@ -465,9 +465,9 @@ impl Default for OdometrySpec {
     fn default() -> Self {
         Self {
             wheel_base: 0.53,
-            right_scale_error: 0.004,
-            left_scale_error: -0.004,
-            wheel_base_error: 0.015,
+            right_scale_error: 0.003,
+            left_scale_error: -0.002,
+            wheel_base_error: 0.01,
             wheel_noise: 0.006,
         }
     }

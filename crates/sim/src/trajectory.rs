@@ -345,6 +345,40 @@ mod tests {
     }
 
     #[test]
+    fn wheel_noise_matches_the_reported_covariance() {
+        // Monte Carlo NEES of the odometric increment about its systematic value: for an
+        // honest covariance the mean NEES over N draws is 3 ± 3·√(2/(3N)).
+        let m = model(0.004, -0.004, 0.015, 0.006);
+        let n = 4000;
+        for u in [
+            Location::new(0.5, 0.02, 0.3),
+            Location::new(0.3, -0.1, -0.8),
+        ] {
+            let sys = m.increment_from_wheels(&m.systematic(&m.true_wheels(&u)));
+            let mut rng = rng_for(11, Stream::Odometry, 0);
+            let mut nees = 0.0;
+            let mut cov = Matrix3::zeros();
+            for _ in 0..n {
+                let (v, c) = m.measure(&u, &mut rng);
+                let e = nalgebra::Vector3::new(
+                    v.x - sys.x,
+                    v.y - sys.y,
+                    normalize_angle(v.phi - sys.phi),
+                );
+                nees += (e.transpose() * c.try_inverse().unwrap() * e)[0];
+                cov = c;
+            }
+            let mean = nees / n as f64;
+            let band = 4.0 * 3.0 * (2.0 / (3.0 * n as f64)).sqrt();
+            println!(
+                "odometry NEES {mean:.3} (band ±{band:.3}), σφ = {:.4} rad",
+                cov[(2, 2)].sqrt()
+            );
+            assert!((mean - 3.0).abs() < band, "mean NEES {mean}");
+        }
+    }
+
+    #[test]
     fn nominal_commands_reach_waypoints() {
         let spec = TrajectorySpec {
             start: [0.0, 0.0, 90.0],
