@@ -12,7 +12,7 @@ mod scene;
 use std::time::Instant;
 
 use cps_association::{
-    ChiSquareGate, CompatibilityMatrix, JcbbOptions, ObservationOrder, Relinearized,
+    ChiSquareGate, CompatibilityMatrix, JcbbOptions, ObservationOrder, PairingModel, Relinearized,
     UniqueCandidateOptions, jcbb, nearest_neighbour, unique_candidate,
 };
 use rand::SeedableRng;
@@ -90,7 +90,11 @@ fn main() {
                 .state_correction(&s.p, &jc.hypothesis.pairs())
                 .unwrap();
             let relin = Relinearized::new(s.model.shifted(&delta).unwrap(), delta).unwrap();
-            let compat2 = CompatibilityMatrix::compute(&relin, &s.p, &gate).unwrap();
+            // The pairs that passed the pre-gate at the prior, re-tested re-linearised.
+            let all: Vec<usize> = (0..s.model.num_observations()).collect();
+            let lists = s.model.pre_gate_all(&all, &s.p, &gate);
+            let compat2 =
+                CompatibilityMatrix::compute_pairs(&relin, &s.p, &gate, &all, &lists).unwrap();
             let jc2 = jcbb(&compat2, &s.p, &gate, &opts).unwrap();
             times2.push(times.last().copied().unwrap_or(0.0) + t1.elapsed().as_secs_f64() * 1e3);
             hit2 += usize::from(!jc2.is_complete());

@@ -181,6 +181,52 @@ impl CompatibilityMatrix {
         gate: &ChiSquareGate,
         observations: &[usize],
     ) -> Result<Self> {
+        Self::check_sizes(model, p, observations)?;
+        let kept = model.pre_gate_all(observations, p, gate);
+        Self::test_pairs(model, p, gate, observations, &kept)
+    }
+
+    /// The full test of the listed pairs only: `features[k]` lists the features to test
+    /// for observation `observations[k]`, without any pre-gate. Use it to re-test, after
+    /// re-linearising ([`crate::Relinearized`]), the pairs that survived the pre-gate at
+    /// the prior estimate (the innovations agree to first order).
+    ///
+    /// # Errors
+    /// As [`CompatibilityMatrix::compute_for`]; [`AssocError::DimensionMismatch`] if the
+    /// two lists differ in length; [`AssocError::InvalidPairing`] for a feature out of range.
+    pub fn compute_pairs<M: PairingModel + ?Sized>(
+        model: &M,
+        p: &DMatrix<f64>,
+        gate: &ChiSquareGate,
+        observations: &[usize],
+        features: &[Vec<usize>],
+    ) -> Result<Self> {
+        Self::check_sizes(model, p, observations)?;
+        if features.len() != observations.len() {
+            return Err(AssocError::DimensionMismatch {
+                what: "feature lists",
+                expected: observations.len(),
+                found: features.len(),
+            });
+        }
+        let nf = model.num_features();
+        for (&i, fs) in observations.iter().zip(features) {
+            if let Some(&j) = fs.iter().find(|&&j| j >= nf) {
+                return Err(AssocError::InvalidPairing {
+                    observation: i,
+                    feature: j,
+                    reason: "feature index out of range",
+                });
+            }
+        }
+        Self::test_pairs(model, p, gate, observations, features)
+    }
+
+    fn check_sizes<M: PairingModel + ?Sized>(
+        model: &M,
+        p: &DMatrix<f64>,
+        observations: &[usize],
+    ) -> Result<()> {
         let n = model.state_dim();
         if p.nrows() != n || p.ncols() != n {
             return Err(AssocError::DimensionMismatch {
@@ -189,29 +235,41 @@ impl CompatibilityMatrix {
                 found: if p.nrows() != n { p.nrows() } else { p.ncols() },
             });
         }
-        let (no, nf) = (model.num_observations(), model.num_features());
-        let mut out = Self {
-            candidates: vec![Vec::new(); no],
-            num_features: nf,
-            state_dim: n,
-            pre_gated: 0,
-            tested: 0,
-            impossible: 0,
-            alpha: gate.alpha(),
-        };
-        if let Some(&i) = observations.iter().find(|&&i| i >= no) {
+        if let Some(&i) = observations
+            .iter()
+            .find(|&&i| i >= model.num_observations())
+        {
             return Err(AssocError::InvalidPairing {
                 observation: i,
                 feature: 0,
                 reason: "observation index out of range",
             });
         }
-        let kept = model.pre_gate_all(observations, p, gate);
-        for (&i, feats) in observations.iter().zip(&kept) {
+        Ok(())
+    }
+
+    fn test_pairs<M: PairingModel + ?Sized>(
+        model: &M,
+        p: &DMatrix<f64>,
+        gate: &ChiSquareGate,
+        observations: &[usize],
+        kept: &[Vec<usize>],
+    ) -> Result<Self> {
+        let (no, nf) = (model.num_observations(), model.num_features());
+        let mut out = Self {
+            candidates: vec![Vec::new(); no],
+            num_features: nf,
+            state_dim: model.state_dim(),
+            pre_gated: 0,
+            tested: 0,
+            impossible: 0,
+            alpha: gate.alpha(),
+        };
+        for (&i, feats) in observations.iter().zip(kept) {
             out.pre_gated += nf.saturating_sub(feats.len());
-            let mut list = Vec::new();
+            let mut list: Vec<Candidate> = Vec::new();
             for &j in feats {
-                if j >= nf {
+                if j >= nf || list.iter().any(|c| c.feature == j) {
                     continue;
                 }
                 let Some(lin) = model.linearize(i, j)? else {

@@ -21,9 +21,24 @@
 //! D²_{ℋ∪c} = D²_ℋ + |z_c|²,   L_{ℋ∪c} = [L_ℋ 0; Wᵀ L_c]
 //! ```
 //!
-//! The candidates of a node are evaluated first and visited by increasing `D²_{ℋ∪c}`, so
+//! **Conditional candidate state.** Every open candidate c keeps `W_c`, `S_c|ℋ` and
+//! `y_c = f_c − W_cᵀz_ℋ` for the current hypothesis; adding a pairing a appends `m_a` rows
+//! to each `W_c` (`O(m_a · dim ℋ · m_c)`), and `D²_{ℋ∪c} = D²_ℋ + y_cᵀ S_c|ℋ⁻¹ y_c` follows
+//! from an `m_c × m_c` factorisation. A candidate whose `D²_{ℋ∪c}` exceeds
+//! `χ²_{dim ℋ + R, α}` (R: the largest dimension the open observations can still add) can
+//! pair in no descendant — D² never decreases down a branch and that threshold never
+//! increases — so it is dead for the whole subtree; the bound counts only observations
+//! with a live candidate. Everything is restored from an undo log on backtracking, and
+//! the search allocates nothing once its buffers have grown.
+//!
+//! Children are visited by increasing `D²_{ℋ∪c}` and, with [`ObservationOrder::Dynamic`],
+//! the branching observation is the one with the fewest jointly compatible candidates, so
 //! the first leaves reached are good hypotheses and a search stopped by its node or time
 //! budget returns a useful best-so-far (and says so in [`JcbbResult::termination`]).
+//!
+//! Every accepted node is jointly compatible at its own dimension, as in Neira & Tardós;
+//! which partial hypotheses are tested depends on the order of the levels, so different
+//! orders can end with different (each jointly compatible) optima.
 
 use std::time::{Duration, Instant};
 

@@ -71,6 +71,7 @@ fn relinearising_restores_the_joint_test_of_the_truth() {
     let mut spec = scene::SceneSpec::new(15, 60);
     spec.sigma_phi = 8f64.to_radians();
     let (mut before, mut after, runs) = (0, 0, 40);
+    let (mut same_lists, mut total_lists) = (0, 0);
     for _ in 0..runs {
         let sc = scene::generate(&spec, &mut rng);
         let compat = CompatibilityMatrix::compute(&sc.model, &sc.p, &gate).unwrap();
@@ -81,6 +82,15 @@ fn relinearising_restores_the_joint_test_of_the_truth() {
         let relin = Relinearized::new(sc.model.shifted(&delta).unwrap(), delta).unwrap();
         let all: Vec<usize> = (0..relin.num_observations()).collect();
         let c2 = CompatibilityMatrix::compute_for(&relin, &sc.p, &gate, &all).unwrap();
+        // Re-testing only the pairs kept by the prior pre-gate finds the same candidates here.
+        let lists = sc.model.pre_gate_all(&all, &sc.p, &gate);
+        let c3 = CompatibilityMatrix::compute_pairs(&relin, &sc.p, &gate, &all, &lists).unwrap();
+        for i in &all {
+            let a: Vec<usize> = c2.candidates(*i).iter().map(|c| c.feature).collect();
+            let b: Vec<usize> = c3.candidates(*i).iter().map(|c| c.feature).collect();
+            same_lists += usize::from(a == b);
+            total_lists += 1;
+        }
         let pairs2: Vec<_> = pairs
             .iter()
             .copied()
@@ -94,4 +104,8 @@ fn relinearising_restores_the_joint_test_of_the_truth() {
     );
     assert!(after >= before + runs / 5, "{before} → {after}");
     assert!(after as f64 >= 0.8 * runs as f64);
+    assert!(
+        same_lists as f64 >= 0.98 * total_lists as f64,
+        "{same_lists}/{total_lists}"
+    );
 }
