@@ -10,9 +10,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn run_rooms(seed: u64, n: usize, spec: RoomSpec) -> Eval {
+    run_rooms_with(seed, n, spec, &sick_template())
+}
+
+fn run_rooms_with(seed: u64, n: usize, spec: RoomSpec, tpl: &cps_laser::Scan) -> Eval {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut seg = Segmenter::new(SegmentationOptions::default()).unwrap();
-    let tpl = sick_template();
     let mut total = Eval::default();
     for _ in 0..n {
         let (w, h) = (rng.random_range(4.0..8.0), rng.random_range(3.0..6.0));
@@ -22,7 +25,7 @@ fn run_rooms(seed: u64, n: usize, spec: RoomSpec) -> Eval {
         );
         let room = make_room(&mut rng, spec, &robot, w, h);
         let x_wr = Location::new(robot.x, robot.y, rng.random_range(-3.1..3.1));
-        let (scan, ids) = noisy_scan(&mut rng, &room.world, &x_wr, &tpl, 3);
+        let (scan, ids) = noisy_scan(&mut rng, &room.world, &x_wr, tpl, 3);
         let f = seg.segment(&scan).unwrap();
         total.add(&evaluate(&room, &x_wr, &ids, &f));
     }
@@ -37,7 +40,7 @@ fn cluttered_rooms_detection_and_accuracy() {
     let ce_in = e.corner_errors.iter().filter(|&&d| d <= 0.02).count();
     println!(
         "rooms: true walls {} detected {:.4} | segments {} false {:.4} | leaves {}/{} | \
-         rho std {:.2} mm alpha std {:.3} deg | mean NEES {:.3} | corners {} within 2 cm {} max {:.3} m",
+         rho std {:.2} mm alpha std {:.3} deg | mean NEES {:.3} (pure {:.3}) | corners {} within 2 cm {} max {:.3} m",
         e.true_walls,
         e.detection_rate(),
         e.segments,
@@ -47,6 +50,7 @@ fn cluttered_rooms_detection_and_accuracy() {
         sr * 1e3,
         sa.to_degrees(),
         e.mean_nees(),
+        e.mean_nees_pure(),
         e.corner_errors.len(),
         ce_in,
         ce_max
@@ -80,6 +84,18 @@ fn cluttered_rooms_detection_and_accuracy() {
         (1.0..=2.0).contains(&dm) && df >= 0.85,
         "door frames {dm} {df}"
     );
+    // Segments whose points all lie on their surface: mean NEES inside the 95 % χ² band.
+    {
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        let n = e.nees_pure.len() as f64;
+        let chi = ChiSquared::new(2.0 * n).unwrap();
+        let (lo, hi) = (chi.inverse_cdf(0.025) / n, chi.inverse_cdf(0.975) / n);
+        println!(
+            "pure segments: {n} NEES {:.4} band [{lo:.4}, {hi:.4}]",
+            e.mean_nees_pure()
+        );
+        assert!((lo..=hi).contains(&e.mean_nees_pure()));
+    }
     assert!(
         e.detection_rate() >= 0.95,
         "detection {}",
@@ -139,4 +155,42 @@ fn nees_of_rho_alpha_is_consistent() {
         mean >= lo && mean <= hi,
         "mean NEES {mean} outside [{lo}, {hi}]"
     );
+}
+
+/// A sensor mounted off the robot's origin, with explicit beam angles (1°, 181 beams over
+/// 180°) and range-dependent noise: outputs stay in the robot frame. With 1° beams more
+/// segments swallow a few points of a jamb or a neighbouring face, so the thresholds are
+/// looser than for the 0.5° scans above.
+#[test]
+fn offset_sensor_explicit_angles() {
+    let angles: Vec<f64> = (0..181).map(|i| (-90.0 + i as f64).to_radians()).collect();
+    let tpl = cps_laser::Scan {
+        angles: cps_laser::BeamAngles::Explicit(angles),
+        ranges: vec![0.0; 181],
+        min_range: 0.02,
+        max_range: 30.0,
+        x_rs: Location::new(0.25, -0.05, 0.1),
+        noise: cps_laser::NoiseModel {
+            sigma_range: 0.008,
+            sigma_range_per_m: 0.001,
+            sigma_bearing: 0.0005,
+        },
+    };
+    let e = run_rooms_with(3, 150, RoomSpec::cluttered(), &tpl);
+    let (sr, sa) = e.std();
+    println!(
+        "offset sensor: detected {:.4} false {:.4} rho std {:.2} mm alpha std {:.3} deg mean NEES {:.3} (pure {:.3}, {} of {})",
+        e.detection_rate(),
+        e.false_rate(),
+        sr * 1e3,
+        sa.to_degrees(),
+        e.mean_nees(),
+        e.mean_nees_pure(),
+        e.nees_pure.len(),
+        e.nees.len()
+    );
+    assert!(e.detection_rate() >= 0.9 && e.false_rate() <= 0.05);
+    assert!(sr <= 0.01 && sa <= 0.4f64.to_radians());
+    // Segments whose points all lie on one surface: the covariance is honest to ~10 %.
+    assert!((1.8..2.4).contains(&e.mean_nees_pure()));
 }

@@ -225,6 +225,8 @@ pub struct Eval {
     pub errors: Vec<(f64, f64, f64)>,
     /// NEES of every matched segment.
     pub nees: Vec<f64>,
+    /// NEES of the matched segments whose points all lie on their surface.
+    pub nees_pure: Vec<f64>,
     /// Distance of every corner feature to the nearest true corner.
     pub corner_errors: Vec<f64>,
     /// Visible true corners (both walls well hit near it) and how many were found.
@@ -248,6 +250,7 @@ impl Eval {
         self.false_segments += o.false_segments;
         self.errors.extend_from_slice(&o.errors);
         self.nees.extend_from_slice(&o.nees);
+        self.nees_pure.extend_from_slice(&o.nees_pure);
         self.corner_errors.extend_from_slice(&o.corner_errors);
         self.corners_true += o.corners_true;
         self.corners_found += o.corners_found;
@@ -271,6 +274,9 @@ impl Eval {
             (a + (e.0 - mr).powi(2) / n, b + (e.1 - ma).powi(2) / n)
         });
         (vr.sqrt(), va.sqrt())
+    }
+    pub fn mean_nees_pure(&self) -> f64 {
+        self.nees_pure.iter().sum::<f64>() / self.nees_pure.len().max(1) as f64
     }
     pub fn mean_nees(&self) -> f64 {
         self.nees.iter().sum::<f64>() / self.nees.len().max(1) as f64
@@ -329,6 +335,9 @@ pub fn evaluate(room: &Room, x_wr: &Location, ids: &[Option<usize>], f: &ScanFea
         if frac >= 0.8 && (close || nees < GATE) {
             found[best] = true;
             e.nees.push(nees);
+            if frac >= 0.999 {
+                e.nees_pure.push(nees);
+            }
             if s.length() >= MIN_ACCURACY_LENGTH && !room.clutter.contains(&best) {
                 e.errors.push((er, ea, nees));
             }
