@@ -100,6 +100,23 @@ impl Dataset {
         self.trajectory.len()
     }
 
+    /// The odometry of step `k ≥ 1`: the relative motion `u_k = ⊖x_{k−1} ⊕ x_k` between the
+    /// odometric locations (in the robot frame at step k−1) and its covariance from the
+    /// manifest's [`crate::OdometryNoise`] (`None` when the manifest has no error model).
+    /// `None` for `k = 0` or beyond the last step.
+    pub fn odometry_step(
+        &self,
+        k: usize,
+    ) -> Option<(cps_spmodel::Location, Option<nalgebra::Matrix3<f64>>)> {
+        if k == 0 {
+            return None;
+        }
+        let (a, b) = (self.trajectory.get(k - 1)?, self.trajectory.get(k)?);
+        let u = a.odometry.relative(&b.odometry);
+        let cov = self.manifest.odometry.as_ref().map(|o| o.covariance(&u));
+        Some((u, cov))
+    }
+
     /// The scan of step `k`, if the dataset has a laser.
     pub fn scan(&self, k: usize) -> Option<&ScanRecord> {
         self.scans.get(k)

@@ -664,3 +664,22 @@ fn truncated_files_are_parse_errors() {
         DatasetError::Parse { .. }
     ));
 }
+
+#[test]
+fn odometry_steps_compose_back_to_the_odometric_locations() {
+    let ds = full_dataset(8);
+    assert!(ds.odometry_step(0).is_none() && ds.odometry_step(8).is_none());
+    let mut x = ds.trajectory[0].odometry;
+    for k in 1..8 {
+        let (u, cov) = ds.odometry_step(k).unwrap();
+        x = x.compose(&u);
+        assert!(x.distance(&ds.trajectory[k].odometry) < 1e-12);
+        let c = cov.unwrap();
+        let d = u.x.hypot(u.y);
+        let st = 0.02 * d + 0.001;
+        approx::assert_relative_eq!(c[(0, 0)], st * st, max_relative = 1e-12);
+        let sr = 0.03 * u.phi.abs() + 0.01 * d + 0.0005;
+        approx::assert_relative_eq!(c[(2, 2)], sr * sr, max_relative = 1e-12);
+        assert!(c[(0, 1)].abs() < 1e-300);
+    }
+}
