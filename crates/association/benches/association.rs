@@ -9,7 +9,9 @@ mod scene;
 
 use std::hint::black_box;
 
-use cps_association::{ChiSquareGate, CompatibilityMatrix, JcbbOptions, jcbb, nearest_neighbour};
+use cps_association::{
+    ChiSquareGate, CompatibilityMatrix, JcbbOptions, jcbb, jcbb_relinearized, nearest_neighbour,
+};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -44,6 +46,14 @@ fn bench(c: &mut Criterion) {
                 k += 1;
                 let compat = CompatibilityMatrix::compute(&s.model, &s.p, &gate).unwrap();
                 black_box(jcbb(&compat, &s.p, &gate, &opts).unwrap())
+            })
+        });
+        let mut k = 0;
+        c.bench_function(&format!("jcbb_relinearized/{name}"), |b| {
+            b.iter(|| {
+                let s = &sc[k % sc.len()];
+                k += 1;
+                black_box(jcbb_relinearized(&s.model, &s.p, &gate, &opts, 1).unwrap())
             })
         });
         let compats: Vec<_> = sc

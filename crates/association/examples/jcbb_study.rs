@@ -12,11 +12,28 @@ mod scene;
 use std::time::Instant;
 
 use cps_association::{
-    ChiSquareGate, CompatibilityMatrix, JcbbOptions, ObservationOrder, PairingModel, Relinearized,
-    UniqueCandidateOptions, jcbb, nearest_neighbour, unique_candidate,
+    ChiSquareGate, CompatibilityMatrix, JcbbOptions, ObservationOrder, UniqueCandidateOptions,
+    jcbb, jcbb_relinearized, nearest_neighbour, unique_candidate,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+/// Repetitions per scene; the minimum wall-clock time is kept, which filters out the
+/// preemptions of the shared machine.
+const REPS: usize = 5;
+
+/// The minimum wall-clock time (ms) of `REPS` runs of `f`, and its last result.
+fn min_time<T>(mut f: impl FnMut() -> T) -> (f64, T) {
+    let mut best = f64::INFINITY;
+    let mut out = None;
+    for _ in 0..REPS {
+        let t = Instant::now();
+        let r = f();
+        best = best.min(t.elapsed().as_secs_f64() * 1e3);
+        out = Some(r);
+    }
+    (best, out.expect("REPS > 0"))
+}
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -39,7 +56,7 @@ fn main() {
         opts.max_nodes = Some(n);
     }
     println!(
-        "| scene | strategy | all pairings right | pairings right | time median / p95 / max (ms) | nodes median / max | budget hit |"
+        "| scene | strategy | all pairings right | pairings right | time median / p95 / max (ms, best of 5 runs) | nodes median / max | budget hit |"
     );
     println!("|---|---|---|---|---|---|---|");
     for (n_obs, n_feat, clutter, twins) in [
@@ -75,28 +92,22 @@ fn main() {
         let total = runs * (n_obs + clutter);
         for _ in 0..runs {
             let s = scene::generate(&spec, &mut rng);
-            let t0 = Instant::now();
-            let compat = CompatibilityMatrix::compute(&s.model, &s.p, &gate).unwrap();
-            let jc = jcbb(&compat, &s.p, &gate, &opts).unwrap();
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            let (t, (compat, jc)) = min_time(|| {
+                let compat = CompatibilityMatrix::compute(&s.model, &s.p, &gate).unwrap();
+                let jc = jcbb(&compat, &s.p, &gate, &opts).unwrap();
+                (compat, jc)
+            });
+            times.push(t);
             nodes.push(jc.nodes as f64);
             hit += usize::from(!jc.is_complete());
             let nn = nearest_neighbour(&compat, &s.p, &gate).unwrap();
             let uc =
                 unique_candidate(&compat, &s.p, &gate, UniqueCandidateOptions::default()).unwrap();
             // Second pass, linearised at the state corrected by the first hypothesis.
-            let t1 = Instant::now();
-            let delta = compat
-                .state_correction(&s.p, &jc.hypothesis.pairs())
-                .unwrap();
-            let relin = Relinearized::new(s.model.shifted(&delta).unwrap(), delta).unwrap();
-            // The pairs that passed the pre-gate at the prior, re-tested re-linearised.
-            let all: Vec<usize> = (0..s.model.num_observations()).collect();
-            let lists = s.model.pre_gate_all(&all, &s.p, &gate);
-            let compat2 =
-                CompatibilityMatrix::compute_pairs(&relin, &s.p, &gate, &all, &lists).unwrap();
-            let jc2 = jcbb(&compat2, &s.p, &gate, &opts).unwrap();
-            times2.push(times.last().copied().unwrap_or(0.0) + t1.elapsed().as_secs_f64() * 1e3);
+            let (t2, relin) =
+                min_time(|| jcbb_relinearized(&s.model, &s.p, &gate, &opts, 1).unwrap());
+            let jc2 = relin.result;
+            times2.push(t2);
             hit2 += usize::from(!jc2.is_complete());
             for (k, h) in [&jc.hypothesis, &nn, &uc, &jc2.hypothesis]
                 .into_iter()
@@ -122,7 +133,7 @@ fn main() {
             "JCBB",
             "nearest neighbour",
             "unique candidate (1 state)",
-            "JCBB, then JCBB relinearised",
+            "jcbb_relinearized (1 extra pass)",
         ];
         for (k, label) in labels.iter().enumerate() {
             let timing = if k == 0 {

@@ -21,5 +21,5 @@ pub use hypothesis::Hypothesis;
 pub use jcbb::{JcbbOptions, JcbbResult, ObservationOrder, Termination, jcbb};
 pub use model::{Linearization, PairingModel, StateBlock};
 pub use nn::nearest_neighbour;
-pub use relinearize::Relinearized;
+pub use relinearize::{Relinearized, RelinearizedJcbb, Shiftable, jcbb_relinearized};
 pub use unique::{Round, UniqueCandidate, UniqueCandidateOptions, unique_candidate};

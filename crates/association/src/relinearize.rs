@@ -95,3 +95,87 @@ impl<M: PairingModel> PairingModel for Relinearized<M> {
         Ok(Some(lin))
     }
 }
+
+/// A model that can be rebuilt at another estimate `x̂ ⊕ δ` of the state (for
+/// [`jcbb_relinearized`]).
+pub trait Shiftable: PairingModel + Sized {
+    /// The model at `x̂ ⊕ δ`.
+    ///
+    /// # Errors
+    /// A `δ` of the wrong size, or what the model cannot compute.
+    fn shifted(&self, delta: &DVector<f64>) -> Result<Self>;
+}
+
+impl Shiftable for crate::EntityModel {
+    fn shifted(&self, delta: &DVector<f64>) -> Result<Self> {
+        crate::EntityModel::shifted(self, delta)
+    }
+}
+
+/// The outcome of [`jcbb_relinearized`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RelinearizedJcbb {
+    /// The chosen pass's result (`nodes` summed over all passes).
+    pub result: crate::JcbbResult,
+    /// The compatibility matrix of that pass: its linearisations (innovations
+    /// `f(x_i) − H_i δ` with `H_i` at `x_i`, covariances with the prior P) are what a filter
+    /// should update with.
+    pub compat: crate::CompatibilityMatrix,
+    /// The linearisation offset `δ` of that pass (zero for the first).
+    pub delta: DVector<f64>,
+    /// Which pass was chosen (0 = the prior linearisation).
+    pub pass: usize,
+}
+
+/// JCBB at the prior, then `passes` more JCBB searches, each linearised at the state
+/// corrected by the previous hypothesis ([`crate::CompatibilityMatrix::state_correction`],
+/// [`Relinearized`]) with the prior covariance P. The pairs tested again are those the
+/// model's pre-gate keeps at the prior (the innovations agree to first order). The pass
+/// with the most pairings is returned (ties: the later pass).
+///
+/// In the benchmark scenes (0.3 m / 5° robot, features up to 9 m away) one extra pass
+/// raises the scenes paired entirely right from ≈ 65 % to ≈ 80 % for about twice the cost
+/// (docs/performance.md).
+///
+/// # Errors
+/// As [`crate::CompatibilityMatrix::compute`], [`crate::jcbb`] and [`Shiftable::shifted`].
+pub fn jcbb_relinearized<M: Shiftable>(
+    model: &M,
+    p: &DMatrix<f64>,
+    gate: &ChiSquareGate,
+    options: &crate::JcbbOptions,
+    passes: usize,
+) -> Result<RelinearizedJcbb> {
+    let all: Vec<usize> = (0..model.num_observations()).collect();
+    let lists = model.pre_gate_all(&all, p, gate);
+    let compat = crate::CompatibilityMatrix::compute_pairs(model, p, gate, &all, &lists)?;
+    let result = crate::jcbb(&compat, p, gate, options)?;
+    let mut nodes = result.nodes;
+    let mut best = RelinearizedJcbb {
+        result,
+        compat,
+        delta: DVector::zeros(model.state_dim()),
+        pass: 0,
+    };
+    let mut last_pairs = best.result.hypothesis.pairs();
+    let mut last_compat = best.compat.clone();
+    for pass in 1..=passes {
+        let delta = last_compat.state_correction(p, &last_pairs)?;
+        let relin = Relinearized::new(model.shifted(&delta)?, delta.clone())?;
+        let compat = crate::CompatibilityMatrix::compute_pairs(&relin, p, gate, &all, &lists)?;
+        let result = crate::jcbb(&compat, p, gate, options)?;
+        nodes += result.nodes;
+        last_pairs = result.hypothesis.pairs();
+        last_compat = compat.clone();
+        if result.hypothesis.num_paired() >= best.result.hypothesis.num_paired() {
+            best = RelinearizedJcbb {
+                result,
+                compat,
+                delta,
+                pass,
+            };
+        }
+    }
+    best.result.nodes = nodes;
+    Ok(best)
+}

@@ -109,3 +109,33 @@ fn relinearising_restores_the_joint_test_of_the_truth() {
         "{same_lists}/{total_lists}"
     );
 }
+
+#[test]
+fn relinearized_jcbb_pairs_more_correctly() {
+    let gate = ChiSquareGate::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let mut spec = scene::SceneSpec::new(15, 60);
+    spec.sigma_phi = 8f64.to_radians();
+    spec.num_clutter = 2;
+    let (mut one, mut two, runs) = (0, 0, 30);
+    for _ in 0..runs {
+        let sc = scene::generate(&spec, &mut rng);
+        let compat = CompatibilityMatrix::compute(&sc.model, &sc.p, &gate).unwrap();
+        let a = jcbb(&compat, &sc.p, &gate, &JcbbOptions::default()).unwrap();
+        let b = jcbb_relinearized(&sc.model, &sc.p, &gate, &JcbbOptions::default(), 2).unwrap();
+        assert!(b.result.hypothesis.num_paired() >= a.hypothesis.num_paired());
+        assert!(b.result.hypothesis.jointly_compatible);
+        assert_eq!(b.delta.len(), sc.model.state_dim);
+        // The returned matrix holds the returned pairings.
+        for (i, j) in b.result.hypothesis.pairs() {
+            assert!(b.compat.is_compatible(i, j));
+        }
+        one += scene::score(&a.hypothesis.pairing, &sc.truth).0;
+        two += scene::score(&b.result.hypothesis.pairing, &sc.truth).0;
+    }
+    eprintln!(
+        "pairings right: JCBB {one}, re-linearised {two} of {}",
+        runs * 17
+    );
+    assert!(two > one);
+}
