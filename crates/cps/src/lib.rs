@@ -11,6 +11,9 @@ pub use cps_sim as sim;
 pub use cps_spmodel as spmodel;
 pub use cps_vision as vision;
 
+pub mod cli;
 pub mod eval;
+pub mod experiments;
 pub mod io;
 pub mod plot;
+pub mod report;

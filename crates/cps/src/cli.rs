@@ -1,0 +1,374 @@
+//! The command line of the `cps` program (clap): subcommands, their options, and the
+//! mapping of errors to exit codes (2 for bad input, 1 for other failures).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Args, Parser, Subcommand};
+use cps_dataset::Dataset;
+
+use crate::experiments::laser_ekf::{self, LaserEkfOptions};
+use crate::experiments::monocular_eif::{self, MonocularEifOptions};
+use crate::experiments::{Association, ExperimentError};
+use crate::report::{LaserReport, MonocularReport, Report, write_report};
+
+/// `cps`: multisensor mobile-robot localization and map building (the CPS experiment).
+#[derive(Debug, Parser)]
+#[command(name = "cps", version, about, long_about = None)]
+pub struct Cli {
+    /// The subcommand; without one, `run-all` on the default CPS-like dataset.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate a CPS-like dataset with the simulator.
+    Simulate(SimulateArgs),
+    /// Run the monocular-vision EIF localization with the a priori map (paper §3).
+    MonocularEif(ExperimentArgs),
+    /// Run the laser SPmap EKF map building and localization (paper §4).
+    LaserEkf(ExperimentArgs),
+    /// Run both experiments and write the report with the paper's figures.
+    RunAll(RunAllArgs),
+}
+
+/// Options of `cps simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scenario file (TOML); default: the built-in CPS lab (data/scenarios/cps-lab.toml).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Random seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Laser only: no images (much faster).
+    #[arg(long)]
+    pub laser_only: bool,
+    /// Output dataset directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Options shared by the experiment subcommands.
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Dataset directory; default: the CPS-like dataset in the cache (generated if absent).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// Data-association strategy.
+    #[arg(long, value_enum)]
+    pub association: Option<Association>,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+}
+
+/// Options of `cps run-all`.
+#[derive(Debug, Args)]
+pub struct RunAllArgs {
+    /// Dataset directory; default: the CPS-like dataset in the cache (generated if absent).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+}
+
+/// An error of the program, with its exit code.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// Bad input: a missing or malformed file, a wrong format version, an unreadable image.
+    #[error("{0}")]
+    Input(String),
+    /// Anything else (an output that cannot be written, an internal failure).
+    #[error("{0}")]
+    Failure(String),
+}
+
+impl CliError {
+    /// The exit status: 2 for bad input, 1 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Failure(_) => 1,
+        }
+    }
+}
+
+impl From<cps_dataset::DatasetError> for CliError {
+    fn from(e: cps_dataset::DatasetError) -> Self {
+        CliError::Input(one_line(&e))
+    }
+}
+
+impl From<ExperimentError> for CliError {
+    fn from(e: ExperimentError) -> Self {
+        CliError::Input(one_line(&e))
+    }
+}
+
+impl From<crate::io::OutputError> for CliError {
+    fn from(e: crate::io::OutputError) -> Self {
+        CliError::Failure(one_line(&e))
+    }
+}
+
+impl From<cps_sim::SimError> for CliError {
+    fn from(e: cps_sim::SimError) -> Self {
+        CliError::Input(one_line(&e))
+    }
+}
+
+/// An error and its sources on one line.
+fn one_line(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        let t = c.to_string();
+        if !s.contains(&t) {
+            s.push_str(": ");
+            s.push_str(&t);
+        }
+        src = c.source();
+    }
+    s.replace('\n', " ")
+}
+
+/// The cache directory of the default dataset: `$CPS_CACHE` or `./cache`.
+pub fn cache_dir() -> PathBuf {
+    std::env::var_os("CPS_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("cache"))
+}
+
+/// The default CPS-like dataset (the built-in lab scenario, seed 1), generated into the
+/// cache on first use.
+///
+/// # Errors
+/// Simulation or dataset errors.
+pub fn default_dataset() -> Result<PathBuf, CliError> {
+    let dir = cache_dir().join("cps-lab-seed1");
+    if dir.join(cps_dataset::MANIFEST_FILE).is_file() && Dataset::load(&dir).is_ok() {
+        return Ok(dir);
+    }
+    eprintln!(
+        "cps: generating the default CPS-like dataset into {} …",
+        dir.display()
+    );
+    let t = Instant::now();
+    let scenario = cps_sim::Scenario::cps_lab()?;
+    let exp = cps_sim::simulate(&scenario, 1)?;
+    cps_sim::write_dataset(&exp, &dir)?;
+    eprintln!(
+        "cps: dataset generated in {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    Ok(dir)
+}
+
+fn dataset_dir(arg: &Option<PathBuf>) -> Result<PathBuf, CliError> {
+    match arg {
+        Some(d) => Ok(d.clone()),
+        None => default_dataset(),
+    }
+}
+
+fn load(dir: &Path) -> Result<Dataset, CliError> {
+    if !dir.exists() {
+        return Err(CliError::Input(format!(
+            "{}: no such dataset directory",
+            dir.display()
+        )));
+    }
+    if !dir.is_dir() {
+        return Err(CliError::Input(format!(
+            "{}: not a directory",
+            dir.display()
+        )));
+    }
+    Ok(Dataset::load(dir)?)
+}
+
+/// Runs a parsed command line.
+///
+/// # Errors
+/// [`CliError`] with the message to print and the exit code.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        None => run_all(&RunAllArgs {
+            dataset: None,
+            out: PathBuf::from("out"),
+        }),
+        Some(Command::Simulate(a)) => simulate(&a),
+        Some(Command::MonocularEif(a)) => {
+            let dir = dataset_dir(&a.dataset)?;
+            let ds = load(&dir)?;
+            let mut opts = MonocularEifOptions::default();
+            if let Some(s) = a.association {
+                opts.association = s;
+            }
+            let m = run_monocular(&ds, &dir, &opts)?;
+            let report = Report {
+                version: env!("CARGO_PKG_VERSION").into(),
+                dataset: ds.manifest.name.clone(),
+                steps: ds.steps(),
+                monocular: Some(m),
+                laser: None,
+            };
+            finish(&a.out, &ds, &report)
+        }
+        Some(Command::LaserEkf(a)) => {
+            let dir = dataset_dir(&a.dataset)?;
+            let ds = load(&dir)?;
+            let mut opts = LaserEkfOptions::default();
+            if let Some(s) = a.association {
+                opts.association = s;
+            }
+            let l = run_laser(&ds, &opts)?;
+            let report = Report {
+                version: env!("CARGO_PKG_VERSION").into(),
+                dataset: ds.manifest.name.clone(),
+                steps: ds.steps(),
+                monocular: None,
+                laser: Some(l),
+            };
+            finish(&a.out, &ds, &report)
+        }
+        Some(Command::RunAll(a)) => run_all(&a),
+    }
+}
+
+fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
+    let scenario = match &a.scenario {
+        Some(p) => cps_sim::Scenario::from_file(p)?,
+        None => cps_sim::Scenario::cps_lab()?,
+    };
+    let t = Instant::now();
+    let exp = if a.laser_only {
+        cps_sim::simulate_laser_only(&scenario, a.seed)?
+    } else {
+        cps_sim::simulate(&scenario, a.seed)?
+    };
+    let ds = cps_sim::write_dataset(&exp, &a.out)?;
+    println!(
+        "simulated {} steps, {} scans, {} images, {} vertical edges, {} walls into {} in {:.1} s",
+        ds.steps(),
+        ds.scans.len(),
+        ds.images.len(),
+        ds.map.vertical_edges.len(),
+        ds.map.walls.len(),
+        a.out.display(),
+        t.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// A progress bar on stderr when it is a terminal; hidden when piped.
+fn progress_bar(len: usize, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::with_draw_target(
+        Some(len as u64),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{msg:>14} [{bar:40}] {pos}/{len} steps ({elapsed})",
+    ) {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_owned());
+    pb
+}
+
+fn run_monocular(
+    ds: &Dataset,
+    dir: &Path,
+    opts: &MonocularEifOptions,
+) -> Result<MonocularReport, CliError> {
+    let t = Instant::now();
+    let pb = progress_bar(ds.steps(), "monocular EIF");
+    let r = monocular_eif::run_with_progress(ds, dir, opts, &mut |_| pb.inc(1));
+    pb.finish_and_clear();
+    Ok(MonocularReport::new(r?, t.elapsed().as_secs_f64()))
+}
+
+fn run_laser(ds: &Dataset, opts: &LaserEkfOptions) -> Result<LaserReport, CliError> {
+    let t = Instant::now();
+    let pb = progress_bar(ds.steps(), "laser EKF");
+    let r = laser_ekf::run_with_progress(ds, opts, &mut |_, _| pb.inc(1));
+    pb.finish_and_clear();
+    Ok(LaserReport::new(r?, ds, t.elapsed().as_secs_f64()))
+}
+
+fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
+    let dir = dataset_dir(&a.dataset)?;
+    let ds = load(&dir)?;
+    let monocular = if ds.manifest.cameras.is_empty() || ds.map.vertical_edges.is_empty() {
+        None
+    } else {
+        Some(run_monocular(&ds, &dir, &MonocularEifOptions::default())?)
+    };
+    let laser = if ds.manifest.laser.is_some() && !ds.scans.is_empty() {
+        Some(run_laser(&ds, &LaserEkfOptions::default())?)
+    } else {
+        None
+    };
+    let report = Report {
+        version: env!("CARGO_PKG_VERSION").into(),
+        dataset: ds.manifest.name.clone(),
+        steps: ds.steps(),
+        monocular,
+        laser,
+    };
+    finish(&a.out, &ds, &report)
+}
+
+fn finish(out: &Path, ds: &Dataset, report: &Report) -> Result<(), CliError> {
+    write_report(out, ds, report)?;
+    println!("{}", summary_table(report));
+    println!("report: {}", out.join("report.md").display());
+    Ok(())
+}
+
+/// The short summary table printed at the end of a run.
+pub fn summary_table(r: &Report) -> String {
+    let mut s = format!(
+        "dataset {} ({} steps)\n{:<22} {:>10} {:>10} {:>10} {:>16} {:>9}\n",
+        r.dataset,
+        r.steps,
+        "experiment",
+        "RMS pos m",
+        "RMS hdg °",
+        "final m",
+        "in 2σ x/y/φ %",
+        "NEES"
+    );
+    let mut row = |name: &str, e: &Option<crate::eval::TrajectoryEvaluation>| match e {
+        Some(e) => s.push_str(&format!(
+            "{:<22} {:>10.3} {:>10.2} {:>10.3} {:>16} {:>9.2}\n{:<22} {:>10.3} {:>10.2} {:>10.3}\n",
+            name,
+            e.estimate.rms_position,
+            e.estimate.rms_heading.to_degrees(),
+            e.estimate.final_position,
+            format!(
+                "{:.0}/{:.0}/{:.0}",
+                100.0 * e.inside_2sigma[0],
+                100.0 * e.inside_2sigma[1],
+                100.0 * e.inside_2sigma[2]
+            ),
+            e.mean_nees,
+            "  odometry alone",
+            e.odometry.rms_position,
+            e.odometry.rms_heading.to_degrees(),
+            e.odometry.final_position
+        )),
+        None => s.push_str(&format!("{name:<22} (no ground truth)\n")),
+    };
+    if let Some(m) = &r.monocular {
+        row("monocular EIF", &m.evaluation);
+    }
+    if let Some(l) = &r.laser {
+        row("laser EKF", &l.evaluation);
+    }
+    s
+}

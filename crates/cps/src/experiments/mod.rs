@@ -1,0 +1,144 @@
+//! The paper's two experiments, end to end on a dataset:
+//!
+//! - [`laser_ekf`]: laser map building and localization with the SPmap EKF (paper §4);
+//! - [`monocular_eif`]: localization from monocular vertical edges against the a priori map
+//!   with the EIF (paper §3).
+//!
+//! Both return the per-step estimates ([`crate::eval::StepEstimate`]) that
+//! [`crate::eval::evaluate`] scores against the ground truth.
+
+pub mod laser_ekf;
+pub mod monocular_eif;
+
+use cps_dataset::Dataset;
+use cps_spmodel::Location;
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+
+/// Which data-association strategy an experiment uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Association {
+    /// The paper's: fuse the observations with exactly one compatible feature, in rounds.
+    UniqueCandidate,
+    /// The smallest Mahalanobis distance per observation, features used once.
+    NearestNeighbour,
+    /// Joint compatibility branch and bound (Neira & Tardós 2001).
+    Jcbb,
+}
+
+impl std::fmt::Display for Association {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Association::UniqueCandidate => "unique-candidate",
+            Association::NearestNeighbour => "nearest-neighbour",
+            Association::Jcbb => "jcbb",
+        })
+    }
+}
+
+/// Errors of the experiments (bad datasets are reported with the step and the reason).
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// The dataset lacks something the experiment needs.
+    #[error("dataset {dataset}: {what}")]
+    MissingData {
+        /// The dataset's name.
+        dataset: String,
+        /// What is missing.
+        what: String,
+    },
+    /// A step's data could not be used.
+    #[error("step {step}: {message}")]
+    Step {
+        /// The step.
+        step: usize,
+        /// What went wrong.
+        message: String,
+    },
+    /// Reading an image failed.
+    #[error("{path}: {message}")]
+    Image {
+        /// The image file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// The odometric increment `u_k = ⊖x_odo(k−1) ⊕ x_odo(k)` and its covariance.
+///
+/// The covariance follows the rotate–translate–rotate odometry model (Thrun, Burgard, Fox
+/// 2005, §5.4): `u` is decomposed into a first rotation `δ1 = atan2(u_y, u_x)`, a translation
+/// `d` and a second rotation `δ2 = u_φ − δ1`, each with an independent error whose σ grows
+/// with the turned angle and the travelled distance (the dataset's [`OdometryNoise`]
+/// coefficients, or 5 % / 2 % defaults); the covariance of `(x, y, φ)` follows through the
+/// Jacobian of `(δ1, d, δ2) ↦ (d cos δ1, d sin δ1, δ1 + δ2)`. Unlike a diagonal model, it
+/// carries the lateral error that a heading error made while turning puts on the
+/// translation that follows. The result is expressed in the new robot frame, as the filters
+/// expect (`u = û ⊕ d_u`, `d_u ~ N(0, Q)`).
+///
+/// [`OdometryNoise`]: cps_dataset::OdometryNoise
+pub fn odometry_increment(ds: &Dataset, k: usize) -> (Location, Matrix3<f64>) {
+    let a = ds.trajectory[k - 1].odometry;
+    let b = ds.trajectory[k].odometry;
+    let u = a.relative(&b);
+    let noise = ds
+        .manifest
+        .odometry
+        .clone()
+        .unwrap_or(cps_dataset::OdometryNoise {
+            translation_per_metre: 0.05,
+            translation_floor: 0.002,
+            rotation_per_radian: 0.02,
+            rotation_per_metre: 0.01,
+            rotation_floor: 0.001,
+        });
+    (u, odometry_covariance(&u, &noise))
+}
+
+/// The covariance of an odometric increment under the rotate–translate–rotate model (see
+/// [`odometry_increment`]).
+pub fn odometry_covariance(u: &Location, n: &cps_dataset::OdometryNoise) -> Matrix3<f64> {
+    let d = u.x.hypot(u.y);
+    // Very short translations: a pure rotation, the heading of the translation undefined.
+    let (d1, d2) = if d > 1e-3 {
+        let d1 = u.y.atan2(u.x);
+        // Driving backwards is a rotation of ~π: take the smaller equivalent.
+        let d1 = if d1.abs() > std::f64::consts::FRAC_PI_2 {
+            cps_spmodel::normalize_angle(d1 + std::f64::consts::PI)
+        } else {
+            d1
+        };
+        (d1, cps_spmodel::normalize_angle(u.phi - d1))
+    } else {
+        (0.0, u.phi)
+    };
+    let s1 =
+        n.rotation_per_radian * d1.abs() + 0.5 * n.rotation_per_metre * d + 0.5 * n.rotation_floor;
+    let s2 =
+        n.rotation_per_radian * d2.abs() + 0.5 * n.rotation_per_metre * d + 0.5 * n.rotation_floor;
+    let st = n.translation_per_metre * d + n.translation_floor;
+    // (x, y, φ) = (d cos δ1, d sin δ1, δ1 + δ2), with the sign of d for backward motion.
+    let dir = u.y.atan2(u.x);
+    let (s, c) = dir.sin_cos();
+    let j = nalgebra::Matrix3::new(-d * s, c, 0.0, d * c, s, 0.0, 1.0, 0.0, 1.0);
+    let m = Matrix3::from_diagonal(&nalgebra::Vector3::new(s1 * s1, st * st, s2 * s2));
+    let q = j * m * j.transpose();
+    // A floor on the translation variance keeps Q positive definite for pure rotations.
+    let f = n.translation_floor * n.translation_floor;
+    let q = q + Matrix3::from_diagonal(&nalgebra::Vector3::new(f, f, 0.0));
+    // The filters take the error as a perturbation in the new robot frame,
+    // u = û ⊕ d_u: d_u ≈ J2⊕{û, 0}⁻¹ δu, a rotation by −û_φ.
+    let r = cps_spmodel::j2_compose(&Location::new(0.0, 0.0, -u.phi), &Location::identity());
+    let q = r * q * r.transpose();
+    (q + q.transpose()) * 0.5
+}
+
+/// The initial robot location: the true one when known (the paper starts from the measured
+/// location), otherwise the odometric one, with a small covariance.
+pub(crate) fn initial_location(ds: &Dataset) -> (Location, Matrix3<f64>) {
+    let s = &ds.trajectory[0];
+    let x0 = s.truth.unwrap_or(s.odometry);
+    let c = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-6, 1e-6, 1e-7));
+    (x0, c)
+}

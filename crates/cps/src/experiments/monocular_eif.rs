@@ -1,0 +1,415 @@
+//! Experiment 1: robot localization from monocular vertical edges with an a priori map
+//! (paper §3), with the Extended Information Filter and implicit measurement equations.
+//!
+//! Per step k:
+//! 1. prediction `x_WR ← x_WR ⊕ u_k` with the odometric increment and its covariance;
+//! 2. vertical edges are extracted from the central camera's image and undistorted with its
+//!    Tsai model; each becomes a projection ray in the robot frame, an edge entity with
+//!    `p = (dy, dφ)` and `σ_θ` from the column's uncertainty;
+//! 3. rays are paired with the map's vertical edges (points): `f = y_EP = 0` (the point lies
+//!    on the ray, in front of the camera), Mahalanobis distance against `χ²₁`;
+//! 4. the paper's strategy: the rays with exactly one compatible map point are fused with the
+//!    iterated EIF; compatibility is recomputed with the improved estimate and the process
+//!    repeats until no ray has a unique candidate (nearest neighbour or JCBB can be chosen
+//!    instead, in one shot).
+
+use std::path::Path;
+
+use cps_association::{
+    ChiSquareGate, CompatibilityMatrix, EntityModel, Hypothesis, JcbbOptions, MapFeature,
+    UniqueCandidate, jcbb, nearest_neighbour,
+};
+use cps_dataset::{CameraSensor, Dataset};
+use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
+use cps_spmodel::{Location, UncertainLocation};
+use cps_vision::camera::Camera;
+use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use super::{Association, ExperimentError, initial_location, odometry_increment};
+use crate::eval::{StepEstimate, robot_covariance_world};
+
+/// Options of the monocular experiment.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MonocularEifOptions {
+    /// Association strategy (the paper's unique candidate by default).
+    pub association: Association,
+    /// Significance level α of the χ² gate.
+    pub alpha: f64,
+    /// Name of the camera to use; `None` takes the one named `central`/`center`, else the
+    /// middle one of the rig.
+    pub camera: Option<String>,
+    /// A floor on the bearing standard deviation (rad) for errors the column σ does not
+    /// cover (rig calibration, vertical alignment).
+    pub bearing_sigma_floor: f64,
+    /// Minimum edge length (px) to be used.
+    pub min_edge_length: f64,
+    /// Map points farther than this from the robot (m) are not considered.
+    pub max_range: f64,
+    /// Edge extraction options.
+    pub edges: EdgeOptions,
+    /// Iterated EIF options.
+    pub iterated: IteratedOptions,
+}
+
+impl Default for MonocularEifOptions {
+    fn default() -> Self {
+        Self {
+            association: Association::UniqueCandidate,
+            alpha: 0.01,
+            camera: None,
+            bearing_sigma_floor: 0.05f64.to_radians(),
+            min_edge_length: 40.0,
+            max_range: 15.0,
+            edges: EdgeOptions::default(),
+            iterated: IteratedOptions::default(),
+        }
+    }
+}
+
+/// One ray of a step, for the report and the paper's Fig. 6.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RayRecord {
+    /// Bearing of the ray in the robot frame (rad).
+    pub bearing: f64,
+    /// Standard deviation of the bearing (rad).
+    pub sigma: f64,
+    /// The map vertical edge (id) it was paired with.
+    pub paired_with: Option<u32>,
+    /// Fusion round in which it was paired (0-based).
+    pub round: Option<usize>,
+    /// For a pairing: its bearing residual at the true location, in σ (`|y| / σ_y`); large
+    /// values flag a wrong pairing. `None` without ground truth.
+    pub residual_at_truth: Option<f64>,
+}
+
+/// What happened at one step.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MonocularStep {
+    /// Step index.
+    pub step: usize,
+    /// Vertical edges extracted.
+    pub edges: usize,
+    /// Pairings fused.
+    pub paired: usize,
+    /// Fusion rounds.
+    pub rounds: usize,
+    /// Pairings whose residual at the true location exceeds 3σ (likely wrong).
+    pub suspect: usize,
+    /// The predicted location before fusion.
+    pub predicted: Location,
+    /// The estimate after fusion.
+    pub estimate: Location,
+    /// The camera's location on the robot.
+    pub x_rc: Location,
+    /// The rays.
+    pub rays: Vec<RayRecord>,
+}
+
+/// The result of the monocular experiment.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct MonocularEifResult {
+    /// Per-step estimates for the evaluation.
+    pub estimates: Vec<StepEstimate>,
+    /// Per-step details.
+    pub steps: Vec<MonocularStep>,
+    /// The camera used.
+    pub camera: String,
+    /// The strategy used.
+    pub association: Association,
+}
+
+/// The 2D location of a camera on the robot: the optical centre projected on the floor plane
+/// and the heading of the optical axis. The camera's "world" frame is the robot frame
+/// (x forward, y left, z up), as the dataset format defines it.
+pub fn camera_on_robot(camera: &Camera) -> Location {
+    let c = camera.center_in_world();
+    let r = camera.r;
+    // Optical axis (camera z) in the robot frame: Rᵀ (0, 0, 1) = third row of R.
+    let z = nalgebra::Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    Location::new(c.x, c.y, z.y.atan2(z.x))
+}
+
+/// Chooses the camera of the experiment.
+///
+/// # Errors
+/// [`ExperimentError::MissingData`] if the dataset has no such camera.
+pub fn choose_camera<'a>(
+    ds: &'a Dataset,
+    name: Option<&str>,
+) -> Result<&'a CameraSensor, ExperimentError> {
+    let cams = &ds.manifest.cameras;
+    let missing = |what: String| ExperimentError::MissingData {
+        dataset: ds.manifest.name.clone(),
+        what,
+    };
+    if let Some(n) = name {
+        return cams
+            .iter()
+            .find(|c| c.name == n)
+            .ok_or_else(|| missing(format!("no camera named {n}")));
+    }
+    if cams.is_empty() {
+        return Err(missing("no camera in the manifest".into()));
+    }
+    Ok(cams
+        .iter()
+        .find(|c| c.name == "central" || c.name == "center")
+        .unwrap_or(&cams[cams.len() / 2]))
+}
+
+/// The vision crate's camera model of a dataset camera (the dataset stores Tsai's
+/// parameters with the same names; `Ncx = Nfx` so that `d'x = dx`).
+///
+/// # Errors
+/// The camera's validation errors (NaN or non-positive parameters).
+pub fn vision_camera(sensor: &CameraSensor) -> cps_vision::Result<Camera> {
+    let m = &sensor.model;
+    let n = f64::from(sensor.width.max(1));
+    let constants = cps_vision::camera::SensorConstants::new(n, n, m.dx, m.dy, m.cx, m.cy, m.sx)?;
+    let r = nalgebra::Matrix3::from_fn(|i, j| m.rotation[i][j]);
+    let t = nalgebra::Vector3::from(m.translation);
+    Camera::new(constants, m.f, m.kappa1, r, t)
+}
+
+fn step_err(step: usize) -> impl Fn(&dyn std::fmt::Display) -> ExperimentError {
+    move |e| ExperimentError::Step {
+        step,
+        message: e.to_string(),
+    }
+}
+
+/// Loads an image as 8-bit grey.
+///
+/// # Errors
+/// [`ExperimentError::Image`] naming the file.
+pub fn load_gray(path: &Path) -> Result<image::GrayImage, ExperimentError> {
+    let img = image::open(path).map_err(|e| ExperimentError::Image {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    to_gray(&img)
+        .map(|c| c.into_owned())
+        .map_err(|e| ExperimentError::Image {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// Runs the monocular EIF experiment on a dataset stored in `dir`.
+///
+/// # Errors
+/// [`ExperimentError`] for a dataset without a camera or map, or unreadable images.
+pub fn run(
+    ds: &Dataset,
+    dir: &Path,
+    opts: &MonocularEifOptions,
+) -> Result<MonocularEifResult, ExperimentError> {
+    run_with_progress(ds, dir, opts, &mut |_| {})
+}
+
+/// [`run`], calling `progress(k)` after each step k.
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with_progress(
+    ds: &Dataset,
+    dir: &Path,
+    opts: &MonocularEifOptions,
+    progress: &mut dyn FnMut(usize),
+) -> Result<MonocularEifResult, ExperimentError> {
+    if ds.trajectory.is_empty() {
+        return Err(ExperimentError::MissingData {
+            dataset: ds.manifest.name.clone(),
+            what: "empty trajectory".into(),
+        });
+    }
+    let sensor = choose_camera(ds, opts.camera.as_deref())?;
+    let camera = vision_camera(sensor).map_err(|e| step_err(0)(&e))?;
+    let x_rc = camera_on_robot(&camera);
+    let gate = ChiSquareGate::new(opts.alpha).map_err(|e| step_err(0)(&e))?;
+    let mut detector = EdgeDetector::new(opts.edges.clone()).map_err(|e| step_err(0)(&e))?;
+    let map_points: Vec<(u32, UncertainLocation)> = ds
+        .map
+        .vertical_edges
+        .iter()
+        .map(|v| v.entity().map(|e| (v.id, e)))
+        .collect::<Result<_, _>>()
+        .map_err(|e| step_err(0)(&e))?;
+    if map_points.is_empty() {
+        return Err(ExperimentError::MissingData {
+            dataset: ds.manifest.name.clone(),
+            what: "the a priori map has no vertical edges".into(),
+        });
+    }
+    let (x0, c0) = initial_location(ds);
+    let mut eif = RobotEif::new(x0, c0).map_err(|e| step_err(0)(&e))?;
+    let mut estimates = Vec::with_capacity(ds.trajectory.len());
+    let mut steps = Vec::with_capacity(ds.trajectory.len());
+    for k in 0..ds.trajectory.len() {
+        let err = step_err(k);
+        if k > 0 {
+            let (u, q) = odometry_increment(ds, k);
+            eif.predict(u, q).map_err(|e| err(&e))?;
+        }
+        let predicted = eif.robot();
+        let truth = ds.trajectory[k].truth;
+        let mut rays: Vec<UncertainLocation> = Vec::new();
+        let mut n_edges = 0;
+        if let Some(rel) = ds.image(k, &sensor.name) {
+            let path = Dataset::resolve(dir, rel);
+            let img = load_gray(&path)?;
+            let edges = detector.detect(&img, Some(&camera)).map_err(|e| err(&e))?;
+            n_edges = edges.len();
+            for e in edges.iter().filter(|e| e.length >= opts.min_edge_length) {
+                let mut ray = edge_ray_in_robot(e, &camera, &x_rc).map_err(|e| err(&e))?;
+                let floor = opts.bearing_sigma_floor * opts.bearing_sigma_floor;
+                if ray.cov.nrows() == 2 && ray.cov[(1, 1)] < floor {
+                    ray.cov[(1, 1)] = floor;
+                }
+                rays.push(ray);
+            }
+        }
+        let mut records: Vec<RayRecord> = rays
+            .iter()
+            .map(|r| RayRecord {
+                bearing: r.loc.phi,
+                sigma: r.cov[(1, 1)].sqrt(),
+                paired_with: None,
+                round: None,
+                residual_at_truth: None,
+            })
+            .collect();
+        // Candidate map points: within range of the predicted location.
+        let near: Vec<usize> = map_points
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, p))| {
+                let d = predicted.inverse_transform_point(&p.loc.translation());
+                d.norm() <= opts.max_range
+            })
+            .map(|(j, _)| j)
+            .collect();
+        let features: Vec<MapFeature> = near
+            .iter()
+            .map(|&j| MapFeature::a_priori(map_points[j].1.clone()))
+            .collect();
+        let mut rounds = 0;
+        let mut paired = 0;
+        if !rays.is_empty() && !features.is_empty() {
+            let fuse =
+                |eif: &mut RobotEif, pairs: &[(usize, usize)]| -> Result<(), ExperimentError> {
+                    let obs: Vec<MapPairingObs> = pairs
+                        .iter()
+                        .map(|&(i, j)| {
+                            Ok(MapPairingObs {
+                                observed: ObservedEntity::from_uncertain(&rays[i])
+                                    .map_err(|e| err(&e))?,
+                                map: features[j].entity.clone(),
+                            })
+                        })
+                        .collect::<Result<_, ExperimentError>>()?;
+                    eif.update(&obs, &opts.iterated).map_err(|e| err(&e))?;
+                    Ok(())
+                };
+            let model_at =
+                |x: Location| EntityModel::new(x, Some(0), rays.clone(), features.clone(), 3);
+            let hyp: Hypothesis = match opts.association {
+                Association::UniqueCandidate => {
+                    let mut uc = UniqueCandidate::new(rays.len(), features.len());
+                    loop {
+                        let model = model_at(eif.robot()).map_err(|e| err(&e))?;
+                        let p = to_dyn(&eif.cov());
+                        let compat = CompatibilityMatrix::compute_for(
+                            &model,
+                            &p,
+                            &gate,
+                            &uc.remaining_observations(),
+                        )
+                        .map_err(|e| err(&e))?;
+                        let round = uc.round(&compat, &p, &gate).map_err(|e| err(&e))?;
+                        if round.pairs.is_empty() {
+                            break;
+                        }
+                        for &(i, _) in &round.pairs {
+                            records[i].round = Some(rounds);
+                        }
+                        fuse(&mut eif, &round.pairs)?;
+                        rounds += 1;
+                    }
+                    uc.hypothesis()
+                }
+                Association::NearestNeighbour | Association::Jcbb => {
+                    let model = model_at(eif.robot()).map_err(|e| err(&e))?;
+                    let p = to_dyn(&eif.cov());
+                    let compat =
+                        CompatibilityMatrix::compute(&model, &p, &gate).map_err(|e| err(&e))?;
+                    let h = if opts.association == Association::Jcbb {
+                        jcbb(&compat, &p, &gate, &JcbbOptions::default()).map(|r| r.hypothesis)
+                    } else {
+                        nearest_neighbour(&compat, &p, &gate)
+                    }
+                    .map_err(|e| err(&e))?;
+                    let pairs = h.pairs();
+                    if !pairs.is_empty() {
+                        fuse(&mut eif, &pairs)?;
+                        rounds = 1;
+                        for &(i, _) in &pairs {
+                            records[i].round = Some(0);
+                        }
+                    }
+                    h
+                }
+            };
+            for (i, j) in hyp.pairs() {
+                paired += 1;
+                let (id, point) = &map_points[near[j]];
+                records[i].paired_with = Some(*id);
+                if let Some(t) = truth {
+                    // The ray seen from the true location: the point's offset across it.
+                    let x_we = t.compose(&rays[i].loc);
+                    let y = x_we.inverse_transform_point(&point.loc.translation());
+                    let sigma_y = y.x.abs().max(0.1) * records[i].sigma;
+                    records[i].residual_at_truth = Some(y.y.abs() / sigma_y);
+                }
+            }
+        }
+        let suspect = records
+            .iter()
+            .filter(|r| r.residual_at_truth.is_some_and(|v| v > 3.0))
+            .count();
+        let st = &ds.trajectory[k];
+        let x = eif.robot();
+        estimates.push(StepEstimate {
+            step: k,
+            time: st.time,
+            estimate: x,
+            cov: robot_covariance_world(&x, &eif.cov()),
+            truth: st.truth,
+            odometry: st.odometry,
+        });
+        steps.push(MonocularStep {
+            step: k,
+            edges: n_edges,
+            paired,
+            rounds,
+            suspect,
+            predicted,
+            estimate: x,
+            x_rc,
+            rays: records,
+        });
+        progress(k);
+    }
+    Ok(MonocularEifResult {
+        estimates,
+        steps,
+        camera: sensor.name.clone(),
+        association: opts.association,
+    })
+}
+
+fn to_dyn(m: &nalgebra::Matrix3<f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
+}
