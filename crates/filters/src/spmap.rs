@@ -756,21 +756,22 @@ impl SpMap {
             .collect::<Result<Vec<_>>>()?;
         let (f, a, s) = self.stack(&lins);
         let gain = kalman_gain(&a, &s, &f)?;
+        if self.options.covariance_form == CovarianceForm::Joseph {
+            // The full-matrix Joseph correction first (its only failure comes before it
+            // writes anything; mirroring does not change the kept triangle).
+            mirror_lower(&mut self.cov);
+            correct_covariance(&mut self.cov, &a, &gain, CovarianceForm::Joseph)?;
+        }
         let (diag, blocks) = self.center_locations(&gain.correction);
         let diag = diag.as_deref();
         let bounds = self.boundaries();
-        match self.options.covariance_form {
+        let w = match self.options.covariance_form {
             // One fused pass: C ← J (C − W Wᵀ) Jᵀ.
-            CovarianceForm::Symmetric => {
-                fused_correction(&mut self.cov, &gain.w, diag, &blocks, &bounds)
-            }
-            CovarianceForm::Joseph => {
-                mirror_lower(&mut self.cov);
-                correct_covariance(&mut self.cov, &a, &gain, CovarianceForm::Joseph)?;
-                let none = DMatrix::zeros(self.cov.nrows(), 0);
-                fused_correction(&mut self.cov, &none, diag, &blocks, &bounds);
-            }
-        }
+            CovarianceForm::Symmetric => gain.w,
+            // Only the centering is left: C ← J C Jᵀ.
+            CovarianceForm::Joseph => DMatrix::zeros(self.cov.nrows(), 0),
+        };
+        fused_correction(&mut self.cov, &w, diag, &blocks, &bounds);
         let d2 = gain.d2;
         for o in obs {
             self.grow_extent(o);

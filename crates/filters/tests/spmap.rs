@@ -234,28 +234,31 @@ fn reobserving_a_feature_reduces_uncertainty_of_correlated_features() {
 
 #[test]
 fn covariance_stays_symmetric_positive_definite_through_1000_updates() {
-    let cfg = SimConfig {
-        steps: 1000,
-        n_points: 6,
-        n_edges: 6,
-        ..SimConfig::default()
-    };
-    let mut worst = f64::INFINITY;
-    let mut updates = 0;
-    run_with(&cfg, 11, |map, step| {
-        let c = map.covariance();
-        assert_eq!(c, c.transpose(), "asymmetric at step {step}");
-        if !map.is_empty() && step > 0 {
-            updates += 1;
-            let scale = c.diagonal().max();
-            let min = c.clone().symmetric_eigenvalues().min() / scale;
-            worst = worst.min(min);
-            assert!(min > 0.0, "not positive definite at step {step}: {min:e}");
-            assert!(c.clone().cholesky().is_some());
-        }
-    });
-    assert!(updates >= 1000);
-    eprintln!("smallest relative eigenvalue over 1000 updates: {worst:e}");
+    for form in [CovarianceForm::Symmetric, CovarianceForm::Joseph] {
+        let cfg = SimConfig {
+            steps: 1000,
+            n_points: 6,
+            n_edges: 6,
+            form,
+            ..SimConfig::default()
+        };
+        let mut worst = f64::INFINITY;
+        let mut updates = 0;
+        run_with(&cfg, 11, |map, step| {
+            let c = map.covariance();
+            assert_eq!(c, c.transpose(), "asymmetric at step {step}");
+            if !map.is_empty() && step > 0 {
+                updates += 1;
+                let scale = c.diagonal().max();
+                let min = c.clone().symmetric_eigenvalues().min() / scale;
+                worst = worst.min(min);
+                assert!(min > 0.0, "not positive definite at step {step}: {min:e}");
+                assert!(c.clone().cholesky().is_some());
+            }
+        });
+        assert!(updates >= 1000);
+        eprintln!("{form:?}: smallest relative eigenvalue over 1000 updates: {worst:e}");
+    }
 }
 
 #[test]
@@ -327,6 +330,23 @@ fn segment_extent_grows_on_reobservation() {
     assert_relative_eq!(e.end, 3.5, epsilon = 1e-2);
     let seg = map.segment(g).unwrap();
     assert_relative_eq!(seg.length(), 4.5, epsilon = 1e-2);
+    // A cps_spmodel::Segment seen from the robot becomes an observation with its extent.
+    let local = cps_spmodel::Segment::from_endpoints(
+        Vector2::new(-1.0, 2.0),
+        Vector2::new(2.0, 2.0),
+        DMatrix::identity(2, 2) * 1e-4,
+    )
+    .unwrap();
+    let obs = ObservedEntity::from_segment(&local).unwrap();
+    assert_eq!(obs.kind, EntityKind::Edge);
+    assert_relative_eq!(obs.extent.unwrap().length(), 3.0, epsilon = 1e-12);
+    map.update(&[PairingObs {
+        feature: g,
+        observed: obs,
+    }])
+    .unwrap();
+    let e = map.feature(g).unwrap().extent.unwrap();
+    assert!(e.end > 3.9 && e.start < -1.0 + 1e-3, "{e:?}");
 }
 
 #[test]

@@ -59,6 +59,7 @@ pub struct SimConfig {
     pub c_edge: Matrix2<f64>,
     pub range: f64,
     pub odometry: Location,
+    pub form: cps_filters::CovarianceForm,
 }
 
 impl Default for SimConfig {
@@ -76,6 +77,7 @@ impl Default for SimConfig {
             c_edge: Matrix2::from_diagonal(&Vector2::new(0.02f64.powi(2), 0.01f64.powi(2))),
             range: 7.0,
             odometry: Location::new(0.3, 0.0, 0.1),
+            form: cps_filters::CovarianceForm::Symmetric,
         }
     }
 }
@@ -173,7 +175,11 @@ pub fn run_with(cfg: &SimConfig, seed: u64, mut hook: impl FnMut(&SpMap, usize))
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let world = World::random(cfg, &mut ChaCha8Rng::seed_from_u64(1000 + seed));
     let mut x_true = Location::identity();
-    let mut map = SpMap::new(Location::identity(), Matrix3::zeros()).unwrap();
+    let mut map = SpMap::new(Location::identity(), Matrix3::zeros())
+        .unwrap()
+        .with_options(cps_filters::SpMapOptions {
+            covariance_form: cfg.form,
+        });
     let mut index: Vec<Option<usize>> = vec![None; world.features.len()];
     let q_dyn = DMatrix::from_fn(3, 3, |i, j| cfg.q[(i, j)]);
     let mut robot_nees = Vec::new();
