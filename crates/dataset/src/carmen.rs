@@ -11,11 +11,19 @@
 //! drops it.
 //!
 //! One step per laser scan. The odometric location is the log's odometry pose; the true
-//! (reference) location comes from [`CarmenReference`]. A log with both FLASER and
-//! ROBOTLASER1 keeps the more frequent kind. Times are the logger timestamps (else the IPC
-//! timestamps, else the scan index) relative to the first imported scan; a time earlier than
-//! the previous scan's is held at the previous one (counted in [`CarmenStats::times_held`]); the manifest's `time_origin` is the first scan's
-//! IPC (Unix) time unless the log printed it rounded (`1.13486e+09` in corrected logs).
+//! (reference) location comes from [`CarmenReference`].
+//!
+//! Real logs are messy; the importer keeps going where it can and counts what it did in
+//! [`CarmenStats`]:
+//! - a log with both FLASER and ROBOTLASER1 keeps the more frequent kind;
+//! - one laser per dataset: scans whose beam count or geometry differs from that of the most
+//!   frequent beam count are skipped (`inconsistent_scans_skipped`); ROBOTLASER1's laser
+//!   offset, derived from two printed poses, may jitter by < 1 cm / 0.01 rad;
+//! - times are the logger timestamps (else the IPC timestamps, else the scan index) relative
+//!   to the first imported scan; a time earlier than the previous scan's is held at the
+//!   previous one (`times_held`);
+//! - the manifest's `time_origin` is the first scan's IPC (Unix) time unless the log printed
+//!   it rounded (`1.13486e+09` in corrected logs).
 
 use std::path::{Path, PathBuf};
 
@@ -101,6 +109,9 @@ pub struct CarmenStats {
     pub steps_with_reference: usize,
     /// Reference poses (join rows or corrected scans) that matched no scan.
     pub unmatched_references: usize,
+    /// Scans skipped because their beam count or geometry differs from the dataset's laser
+    /// (the most frequent beam count; the first such scan's geometry).
+    pub inconsistent_scans_skipped: usize,
     /// Scans whose time was earlier than the previous scan's: their time is set to the
     /// previous one (the scan order is kept).
     pub times_held: usize,
@@ -295,8 +306,8 @@ fn reference_poses(
 /// Imports a CARMEN log (plain or `.gz`) as a dataset with a laser and a trajectory.
 ///
 /// # Errors
-/// Missing files, parse errors naming file and line, scans with differing beam counts,
-/// a log without scans, a join table from another log (logger times differ).
+/// Missing files, parse errors naming file and line, a log without scans, a join table
+/// from another log (logger times differ).
 pub fn import_carmen(
     log_path: &Path,
     reference: &CarmenReference,
@@ -316,7 +327,24 @@ pub fn import_carmen(
     if let Some(m) = options.max_scans {
         keep.truncate(m);
     }
-    let Some(&k0) = keep.first() else {
+    // One laser per dataset: the geometry of the most frequent beam count (first scan of
+    // it) wins; scans that differ (other beam count, another sensor offset, ...) are skipped.
+    let mut counts: std::collections::BTreeMap<usize, usize> = std::collections::BTreeMap::new();
+    for &k in &keep {
+        *counts.entry(log.scans[k].ranges.len()).or_default() += 1;
+    }
+    let Some(beams) = counts
+        .iter()
+        .max_by_key(|(n, c)| (**c, std::cmp::Reverse(**n)))
+        .map(|(n, _)| *n)
+    else {
+        return Err(DatasetError::invalid(
+            log_path,
+            "scans",
+            "no laser scans to import",
+        ));
+    };
+    let Some(&k0) = keep.iter().find(|&&k| log.scans[k].ranges.len() == beams) else {
         return Err(DatasetError::invalid(
             log_path,
             "scans",
@@ -324,18 +352,12 @@ pub fn import_carmen(
         ));
     };
     let s0 = &log.scans[k0];
-    let beams = s0.ranges.len();
-    for &k in &keep {
+    let before = keep.len();
+    keep.retain(|&k| {
         let s = &log.scans[k];
-        if s.ranges.len() != beams || !same_geometry(&s.geometry, &s0.geometry) {
-            return Err(DatasetError::invalid(
-                log_path,
-                format!("line {}", s.line),
-                "beam count, angles, range limits or sensor location differ from the first \
-                 scan's (one laser per dataset)",
-            ));
-        }
-    }
+        s.ranges.len() == beams && same_geometry(&s.geometry, &s0.geometry)
+    });
+    stats.inconsistent_scans_skipped = before - keep.len();
     let (first_angle, increment, min_range, max_range, x_rs) = s0.geometry;
 
     let name = if options.name.is_empty() {
@@ -452,12 +474,14 @@ pub fn import_carmen(
     stats.steps_with_reference = ds.trajectory.iter().filter(|s| s.truth.is_some()).count();
     ds.manifest.description = format!(
         "CARMEN log {}: {} of {} scans imported, {} with a reference pose; {} RAWLASER \
-         scans skipped; {} backward time steps held; no-return threshold {} m",
+         scans skipped; {} scans of another geometry skipped; {} backward time steps held; \
+         no-return threshold {} m",
         file_name(log_path),
         stats.steps,
         stats.scans_in_log,
         stats.steps_with_reference,
         stats.raw_laser_skipped,
+        stats.inconsistent_scans_skipped,
         stats.times_held,
         max_range
     );
@@ -548,6 +572,28 @@ mod tests {
         let t: Vec<f64> = ds.trajectory.iter().map(|s| s.time).collect();
         assert_eq!(t, vec![0.0, 1.0, 1.0, 2.0]);
         assert_eq!(ds.manifest.time_origin, Some(1e9 + 1.0));
+    }
+
+    #[test]
+    fn scans_of_another_laser_are_skipped() {
+        let dir = std::env::temp_dir().join(format!("cps-dataset-carmen2-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("mixed.log");
+        let three = |t: f64| format!("FLASER 3 1.0 2.0 3.0 0 0 0 0 0 0 {} h {t}\n", 1e9 + t);
+        let text = "FLASER 2 1.0 2.0 0 0 0 0 0 0 1e9 h 0.5\n".to_owned()
+            + &three(1.0)
+            + "PARAM robot_frontlaser_offset 0.3\n"
+            + &three(2.0)
+            + "PARAM robot_frontlaser_offset 0.0\n"
+            + &three(3.0);
+        std::fs::write(&p, text).unwrap();
+        let (ds, st) =
+            import_carmen(&p, &CarmenReference::None, &CarmenImportOptions::default()).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(st.scans_in_log, 4);
+        assert_eq!(st.inconsistent_scans_skipped, 2, "{st:?}");
+        assert_eq!(ds.steps(), 2);
+        assert_eq!(ds.manifest.laser.as_ref().unwrap().beams, 3);
     }
 
     #[test]

@@ -491,6 +491,13 @@ impl Dataset {
                     "pose, points or ranges",
                 ));
             }
+            if !is_rotation(&c.x_rp.rotation) {
+                return Err(DatasetError::invalid(
+                    &cpath,
+                    at,
+                    "x_rp.rotation is not a rotation",
+                ));
+            }
         }
 
         let lmpath = dir.join(LANDMARKS_FILE);
@@ -663,6 +670,14 @@ fn validate_manifest(path: &Path, m: &Manifest) -> Result<()> {
         if nums.iter().any(|v| !v.is_finite()) {
             return Err(DatasetError::non_finite(path, at, "model"));
         }
+        if !is_rotation(&md.rotation) || md.f <= 0.0 || md.dx <= 0.0 || md.dy <= 0.0 || md.sx <= 0.0
+        {
+            return Err(DatasetError::invalid(
+                path,
+                at,
+                "camera model needs a rotation matrix and f, dx, dy, sx > 0",
+            ));
+        }
     }
     if let Some(s) = &m.landmark_sensor {
         for (f, v) in [
@@ -715,6 +730,13 @@ fn validate_map(path: &Path, map: &Map) -> Result<()> {
         check_cov2(path, &at, &w.covariance)?;
     }
     Ok(())
+}
+
+/// Whether `r` is a rotation: ‖RᵀR − I‖∞ ≤ 1e-6 and det R > 0.
+fn is_rotation(r: &[[f64; 3]; 3]) -> bool {
+    let m = nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
+    let e = m.transpose() * m - nalgebra::Matrix3::identity();
+    e.amax() <= 1e-6 && m.determinant() > 0.0
 }
 
 fn check_cov2(path: &Path, at: &str, c: &[[f64; 2]; 2]) -> Result<()> {

@@ -470,6 +470,24 @@ fn inconsistent_content_is_invalid() {
     assert!(ds.validate().is_err());
 
     let mut ds = full_dataset(3);
+    ds.manifest.cameras[2].model.rotation[0][0] = 1.0;
+    assert!(
+        ds.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("cameras[2]")
+    );
+
+    let mut ds = full_dataset(3);
+    ds.calibration[1].x_rp.rotation[2][2] = -1.0;
+    assert!(
+        ds.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("calibration.json: [1]")
+    );
+
+    let mut ds = full_dataset(3);
     ds.manifest.laser = None;
     assert!(ds.validate().unwrap_err().to_string().contains("no laser"));
 }
