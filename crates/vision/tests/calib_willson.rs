@@ -1,5 +1,5 @@
 //! Willson's reference sets (data/calibration/tsai/willson-generated): the basic methods
-//! reproduce `ccal` / `nccal` to the printed digit; the full optimisation is no worse than
+//! reproduce every number `ccal` / `nccal` print, to the last digit; the full optimisation is no worse than
 //! `ccal_fo` / `nccal_fo` and reaches the true parameters on noise-free data.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -121,38 +121,23 @@ fn points(set: &str) -> cps_vision::calib::CalibrationPoints {
     read_willson_points(format!("{DIR}/{set}/{set}_cd.dat")).unwrap()
 }
 
-/// Willson's parameters that the linear stage fixes (R, Tx, Ty, sx, Cx, Cy) must agree to
-/// the printed digit; f, Tz, κ1 come from a Levenberg–Marquardt run stopped by ftol = 1e-5
-/// in a flat valley, where our solver stops at a slightly different point (see
-/// docs/calibration.md): they must agree to `rel_ftz` relative.
-fn check_basic(set: &str, prog: &str, cal: &Calibration, rel_ftz: f64) {
+/// Every value Willson prints — parameters and error statistics — must round to the
+/// printed digits: within half a unit of the last printed place (the largest difference
+/// measured is 0.495 units, Tx of `ncc_default`).
+fn check_basic(set: &str, prog: &str, cal: &Calibration) {
     let p = Printout::read(&format!("{DIR}/{set}/{set}_{prog}.txt"));
     for (k, v) in ours(&cal.camera, &cal.report) {
         let w = p.get(k);
         let units = (v - w.value).abs() / w.ulp;
-        let rel = (v - w.value).abs() / w.value.abs().max(1e-300);
         println!(
-            "{set} {prog} {k:40} ours {v:.9e} Willson {:.9e}  diff {units:.3} printed units, rel {rel:.2e}",
+            "{set} {prog} {k:40} ours {v:.10e} Willson {:.9e}  diff {units:.3} printed units",
             w.value
         );
-        match k {
-            "Rx" | "Ry" | "Rz" | "Tx" | "Ty" | "sx" | "Cx" | "Cy" => {
-                assert!(units <= 1.0, "{set} {prog} {k}: {v} vs {}", w.value)
-            }
-            "f" | "Tz" | "kappa1" => {
-                assert!(
-                    rel <= rel_ftz,
-                    "{set} {prog} {k}: {v} vs {} (rel {rel:e})",
-                    w.value
-                )
-            }
-            // error statistics: same to 5e-3 relative or 2 printed units
-            _ => assert!(
-                rel <= 5e-3 || units <= 2.0,
-                "{set} {prog} {k}: {v} vs {} (rel {rel:e})",
-                w.value
-            ),
-        }
+        assert!(
+            units < 0.5,
+            "{set} {prog} {k}: ours {v} vs {} ({units} units)",
+            w.value
+        );
     }
 }
 
@@ -161,11 +146,11 @@ fn basic_methods_reproduce_willson_printouts() {
     let sensor = SensorConstants::photometrics_star_i();
     for set in ["cc_default", "cc_noisefree", "cc_noisefree_centered"] {
         let cal = calibrate_coplanar(&sensor, &points(set)).unwrap();
-        check_basic(set, "ccal", &cal, 1e-3);
+        check_basic(set, "ccal", &cal);
     }
     for set in ["ncc_default", "ncc_noisefree", "ncc_noisefree_centered"] {
         let cal = calibrate_noncoplanar(&sensor, &points(set)).unwrap();
-        check_basic(set, "nccal", &cal, 1e-4);
+        check_basic(set, "nccal", &cal);
     }
 }
 

@@ -7,8 +7,8 @@
 //! minimised by MINPACK's Levenberg–Marquardt with a forward-difference Jacobian (`lmdif`)
 //! and Willson's settings (ftol 1e-5, xtol 1e-7, gtol 0, step bound factor 100, scaling by
 //! column norms). The `levenberg-marquardt` crate is a port of MINPACK's `lmder`; fed
-//! with `lmdif`'s forward differences it takes the same steps and stops at the same
-//! iterate as Willson's program.
+//! with `lmdif`'s forward differences (with the step of Willson's build, h = 1e-8 |x|) it
+//! stops at the same iterate as Willson's program: every printed digit agrees.
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Owned, Point3, U3, Vector3};
@@ -65,11 +65,18 @@ impl LeastSquaresProblem<f64, Dyn, U3> for ThreeParam<'_> {
     }
 
     fn jacobian(&self) -> Option<nalgebra::OMatrix<f64, Dyn, U3>> {
-        // MINPACK fdjac2: h = sqrt(max(epsfcn, machep)) |x_j| (or that root if x_j = 0)
+        // MINPACK fdjac2: h = sqrt(max(epsfcn, machep)) |x_j| (or that root if x_j = 0).
+        // Willson's f2c build behaves as if machep < epsfcn = 1e-16, i.e. h = 1e-8 |x_j|:
+        // with that step his printed results are reproduced to the last digit, with
+        // machep = 2.2e-16 (h = 1.49e-8 |x_j|) the run stops elsewhere in the flat valley
         let n = self.world.len();
         let mut f0 = DVector::zeros(n);
         self.eval(&self.x, &mut f0);
-        let eps = self.epsfcn.max(f64::EPSILON).sqrt();
+        let eps = if self.epsfcn > 0.0 {
+            self.epsfcn.sqrt()
+        } else {
+            f64::EPSILON.sqrt()
+        };
         let mut jac = DMatrix::zeros(n, 3);
         let mut f1 = DVector::zeros(n);
         for j in 0..3 {

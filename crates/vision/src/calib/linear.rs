@@ -40,24 +40,21 @@ pub(crate) struct LinearEstimate {
     pub yd: Vec<f64>,
 }
 
-/// Least squares `M a = b` by SVD of the column-scaled `M`, with a conditioning check.
+/// Least squares `M a = b`: conditioning judged by an SVD of the column-scaled `M`, the
+/// solution computed as Willson does (see [`normal_equations`]).
 fn solve_ls(m: DMatrix<f64>, b: DVector<f64>, what: &str) -> Result<DVector<f64>> {
-    let ncols = m.ncols();
-    let mut scaled = m;
-    let mut scale = vec![1.0; ncols];
-    for (j, s) in scale.iter_mut().enumerate() {
+    let mut scaled = m.clone();
+    for j in 0..scaled.ncols() {
         let n = scaled.column(j).norm();
         if !(n.is_finite() && n > 0.0) {
             return Err(VisionError::DegenerateCalibration {
                 reason: format!("{what}: column {j} of the linear system is zero"),
             });
         }
-        *s = n;
         scaled.column_mut(j).scale_mut(1.0 / n);
     }
-    let svd = scaled.svd(true, true);
-    let smax = svd.singular_values.max();
-    let smin = svd.singular_values.min();
+    let sv = scaled.singular_values();
+    let (smax, smin) = (sv.max(), sv.min());
     if smin.is_nan() || smin <= 0.0 || smax / smin > MAX_CONDITION {
         return Err(VisionError::DegenerateCalibration {
             reason: format!(
@@ -66,15 +63,125 @@ fn solve_ls(m: DMatrix<f64>, b: DVector<f64>, what: &str) -> Result<DVector<f64>
             ),
         });
     }
-    let a = svd
-        .solve(&b, 0.0)
-        .map_err(|e| VisionError::DegenerateCalibration {
-            reason: format!("{what}: {e}"),
-        })?;
-    Ok(DVector::from_iterator(
-        ncols,
-        a.iter().zip(&scale).map(|(v, s)| v / s),
-    ))
+    // the solution itself as Willson computes it: normal equations MᵀM a = Mᵀb, MᵀM
+    // inverted by Gauss–Jordan with full pivoting (his `solve_system`, `matinvert`,
+    // `matmul`), so that the digits agree; the SVD above only judges the conditioning
+    normal_equations(&m, &b).ok_or_else(|| VisionError::DegenerateCalibration {
+        reason: format!("{what}: singular normal equations"),
+    })
+}
+
+/// Least squares through the normal equations with Willson's arithmetic (summation order,
+/// Gauss–Jordan inversion with full pivoting, a = ((MᵀM)⁻¹ Mᵀ) b).
+// index loops kept: the order of every operation is the point (bit-compatible results)
+#[allow(clippy::needless_range_loop)]
+fn normal_equations(m: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+    let (rows, n) = m.shape();
+    // MtM[i][j] = Σ_k M[k][i] M[k][j]
+    let mut a = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..n {
+            let mut t = 0.0;
+            for k in 0..rows {
+                t += m[(k, i)] * m[(k, j)];
+            }
+            a[i][j] = t;
+        }
+    }
+    // matinvert
+    let mut l = vec![0usize; n];
+    let mut mm = vec![0usize; n];
+    for k in 0..n {
+        l[k] = k;
+        mm[k] = k;
+        let mut biga = a[k][k];
+        for (i, row) in a.iter().enumerate().skip(k) {
+            for (j, v) in row.iter().enumerate().skip(k) {
+                if v.abs() > biga.abs() {
+                    biga = *v;
+                    l[k] = i;
+                    mm[k] = j;
+                }
+            }
+        }
+        let i = l[k];
+        if i > k {
+            for j in 0..n {
+                let hold = -a[k][j];
+                a[k][j] = a[i][j];
+                a[i][j] = hold;
+            }
+        }
+        let j = mm[k];
+        if j > k {
+            for row in a.iter_mut() {
+                let hold = -row[k];
+                row[k] = row[j];
+                row[j] = hold;
+            }
+        }
+        if biga == 0.0 {
+            return None;
+        }
+        for (i, row) in a.iter_mut().enumerate() {
+            if i != k {
+                row[k] /= -biga;
+            }
+        }
+        for i in 0..n {
+            if i != k {
+                let hold = a[i][k];
+                for j in 0..n {
+                    if j != k {
+                        let akj = a[k][j];
+                        a[i][j] += hold * akj;
+                    }
+                }
+            }
+        }
+        for j in 0..n {
+            if j != k {
+                a[k][j] /= biga;
+            }
+        }
+        a[k][k] = 1.0 / biga;
+    }
+    for k in (0..n.saturating_sub(1)).rev() {
+        let i = l[k];
+        if i > k {
+            for row in a.iter_mut() {
+                let hold = row[k];
+                row[k] = -row[i];
+                row[i] = hold;
+            }
+        }
+        let j = mm[k];
+        if j > k {
+            for c in 0..n {
+                let hold = a[k][c];
+                a[k][c] = -a[j][c];
+                a[j][c] = hold;
+            }
+        }
+    }
+    // Mdag[i][r] = Σ_k inv[i][k] M[r][k]; x[i] = Σ_r Mdag[i][r] b[r]
+    let mut x = DVector::zeros(n);
+    let mut mdag = vec![0.0; rows];
+    for i in 0..n {
+        for (r, md) in mdag.iter_mut().enumerate() {
+            let mut t = 0.0;
+            for k in 0..n {
+                t += a[i][k] * m[(r, k)];
+            }
+            *md = t;
+        }
+        let mut t = 0.0;
+        for r in 0..rows {
+            t += mdag[r] * b[r];
+        }
+        x[i] = t;
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 fn distorted_sensor(

@@ -13,7 +13,9 @@
 //!    (`x_c`, `y_c`) whatever f and κ1 are, so Xd `y_c` = Yd `x_c` is linear in
 //!    U = (r1, r2, Tx, r4, r5)/Ty (coplanar, `z_w` = 0) or
 //!    U = (sx r1, sx r2, sx r3, sx Tx, r4, r5, r6)/Ty (non-coplanar). Solved by linear
-//!    least squares (SVD of the column-scaled system; rank deficiency is reported).
+//!    least squares: an SVD of the column-scaled system judges the conditioning (rank
+//!    deficiency is reported), the solution is computed through the normal equations with
+//!    Willson's arithmetic so that the digits agree.
 //! 3. **Ty, its sign, R, sx** (steps ii–iii): |Ty| from the unit-norm rows of R, its sign
 //!    from the point farthest from the image centre, R's third row from the first two;
 //!    sx = ‖(U1, U2, U3)‖ |Ty| for non-coplanar data.
@@ -70,6 +72,7 @@
 mod basic;
 mod full;
 mod linear;
+
 mod report;
 mod willson;
 
@@ -174,11 +177,13 @@ pub struct WillsonLmSettings {
     pub xtol: f64,
     /// Orthogonality of residuals and Jacobian columns below which it stops (0).
     pub gtol: f64,
-    /// Forward-difference step parameter: h = √max(epsfcn, ε) |x| (1e-16, hence √ε).
+    /// Forward-difference step parameter: h = √epsfcn · |x| (1e-16, so h = 1e-8 |x|, as
+    /// Willson's build of `lmdif` behaves; ≤ 0 selects √ε). MINPACK documents
+    /// √max(epsfcn, ε); that step ends the basic runs elsewhere in their flat valley.
     pub epsfcn: f64,
     /// Initial step bound factor (100).
     pub factor: f64,
-    /// Residual evaluations allowed, per parameter + 1 (1000).
+    /// Function evaluations allowed per parameter (1000: Willson's maxfev = 1000 n).
     pub patience: usize,
     /// Keep Willson's Tx = U4·Ty in the non-coplanar linear stage (true, to reproduce
     /// him); false applies Tsai's Tx = U4·Ty / sx, exact when sx ≠ 1.
