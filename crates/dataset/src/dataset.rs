@@ -732,7 +732,7 @@ fn validate_map(path: &Path, map: &Map) -> Result<()> {
     Ok(())
 }
 
-/// Whether `r` is a rotation: ‖RᵀR − I‖∞ ≤ 1e-6 and det R > 0.
+/// Whether `r` is a rotation: `‖RᵀR − I‖∞ ≤ 1e-6` and `det R > 0`.
 fn is_rotation(r: &[[f64; 3]; 3]) -> bool {
     let m = nalgebra::Matrix3::from_fn(|i, j| r[i][j]);
     let e = m.transpose() * m - nalgebra::Matrix3::identity();
