@@ -60,6 +60,10 @@ pub struct ChessboardOptions {
     /// corner so that it never reaches the neighbours' edges (default `true`). `false`
     /// reproduces OpenCV's fixed window, which biases corners of small squares.
     pub adaptive_window: bool,
+    /// Find the candidates and the grid on a 2 × 2-averaged half-resolution image (σ, ring
+    /// and suppression radii halved accordingly; default `true`, about 4× faster); the
+    /// refinement always runs at full resolution. Images below 64 pixels run at full size.
+    pub half_resolution: bool,
 }
 
 impl Default for ChessboardOptions {
@@ -74,6 +78,7 @@ impl Default for ChessboardOptions {
             max_seeds: 40,
             subpix: SubPixOptions::default(),
             adaptive_window: true,
+            half_resolution: true,
         }
     }
 }
@@ -120,27 +125,42 @@ pub fn detect_chessboard(
     target.validate()?;
     check_image_size(image, 16)?;
     let raw = gray_to_f32(image);
-    let blurred = gaussian_blur(&raw, opts.blur_sigma.max(0.3));
-    let cands = candidates(&blurred, opts);
+    // Candidates and grid on the half-resolution image (4× less work), refinement at full
+    // resolution.
+    let (w, h) = image.dimensions();
+    let half = opts.half_resolution && w >= 64 && h >= 64;
+    let scale = if half { 2.0 } else { 1.0 };
+    let work = if half { downsample2(&raw) } else { raw.clone() };
+    let wopts = ChessboardOptions {
+        ring_radius: opts.ring_radius / scale,
+        nms_radius: ((opts.nms_radius as f64 / scale).round() as u32).max(1),
+        ..*opts
+    };
+    let blurred = gaussian_blur(&work, (opts.blur_sigma / scale as f32).max(0.3));
+    let cands = candidates(&blurred, &wopts);
     if cands.len() < 9 {
         return Err(not_found(format!(
             "{} X-junction candidates found, a grid needs at least 9",
             cands.len()
         )));
     }
-    let grid = find_grid(&cands, target.cols, target.rows, opts)?;
+    let grid = find_grid(&cands, target.cols, target.rows, &wopts)?;
     let ordered = order_grid(grid, &cands, &blurred, target.cols, target.rows);
+    // Back to full-resolution coordinates: the half-resolution pixel (x, y) covers full
+    // pixels 2x, 2x+1, so its centre is at 2x + 0.5.
+    let offset = 0.5 * (scale - 1.0);
+    let full = |k: usize| cands[k].p * scale + Vector2::new(offset, offset);
     // Sub-pixel refinement with a window that never reaches the neighbouring corners.
     let mut out = Vec::with_capacity(ordered.len());
     let mut scratch = Vec::new();
     for (k, &ci) in ordered.iter().enumerate() {
         let (c, r) = (k % target.cols, k / target.cols);
-        let p = cands[ci].p;
+        let p = full(ci);
         let mut dmin = f64::INFINITY;
         for (dc, dr) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
             let (nc, nr) = (c as i64 + dc, r as i64 + dr);
             if nc >= 0 && nr >= 0 && (nc as usize) < target.cols && (nr as usize) < target.rows {
-                let q = cands[ordered[nr as usize * target.cols + nc as usize]].p;
+                let q = full(ordered[nr as usize * target.cols + nc as usize]);
                 dmin = dmin.min((q - p).norm());
             }
         }
@@ -168,6 +188,26 @@ pub fn detect_chessboard(
     })
 }
 
+/// 2 × 2 averaging to half resolution.
+fn downsample2(img: &GrayF32) -> GrayF32 {
+    let (w, h) = img.dimensions();
+    let (hw, hh) = (w / 2, h / 2);
+    let src = img.as_raw();
+    let wu = w as usize;
+    let mut out = vec![0.0f32; hw as usize * hh as usize];
+    for y in 0..hh as usize {
+        let r0 = &src[2 * y * wu..2 * y * wu + wu];
+        let r1 = &src[(2 * y + 1) * wu..(2 * y + 1) * wu + wu];
+        for (x, o) in out[y * hw as usize..(y + 1) * hw as usize]
+            .iter_mut()
+            .enumerate()
+        {
+            *o = 0.25 * (r0[2 * x] + r0[2 * x + 1] + r1[2 * x] + r1[2 * x + 1]);
+        }
+    }
+    GrayF32::from_raw(hw, hh, out).unwrap_or_else(|| GrayF32::new(hw, hh))
+}
+
 /// Separable Gaussian smoothing (radius ⌈3σ⌉, borders clamped). Written here rather than
 /// taken from `imageproc::filter::gaussian_blur_f32` because this flat-slice version is
 /// about three times faster, which matters for the 5 ms budget.
@@ -185,24 +225,26 @@ fn gaussian_blur(img: &GrayF32, sigma: f32) -> GrayF32 {
     k.iter_mut().for_each(|v| *v /= sum);
     let src = img.as_raw();
     let mut tmp = vec![0.0f32; wu * hu];
-    // Horizontal pass.
+    // Horizontal pass: tap by tap over the interior (vectorises), clamped at the borders.
     for y in 0..hu {
         let row = &src[y * wu..(y + 1) * wu];
         let out = &mut tmp[y * wu..(y + 1) * wu];
-        for (x, o) in out.iter_mut().enumerate() {
-            let mut acc = 0.0;
-            if x >= r && x + r < wu {
-                let win = &row[x - r..=x + r];
-                for (a, b) in win.iter().zip(&k) {
-                    acc += a * b;
-                }
-            } else {
-                for (j, b) in k.iter().enumerate() {
-                    let xx = (x as i64 + j as i64 - r as i64).clamp(0, wu as i64 - 1) as usize;
-                    acc += row[xx] * b;
+        if wu > 2 * r {
+            let n = wu - 2 * r;
+            for (j, b) in k.iter().enumerate() {
+                let srow = &row[j..j + n];
+                for (o, a) in out[r..r + n].iter_mut().zip(srow) {
+                    *o += a * b;
                 }
             }
-            *o = acc;
+        }
+        for x in (0..wu).filter(|&x| x < r || x + r >= wu) {
+            let mut acc = 0.0;
+            for (j, b) in k.iter().enumerate() {
+                let xx = (x as i64 + j as i64 - r as i64).clamp(0, wu as i64 - 1) as usize;
+                acc += row[xx] * b;
+            }
+            out[x] = acc;
         }
     }
     // Vertical pass, row by row (cache friendly).
@@ -406,7 +448,7 @@ fn angle_diff(a: f64, b: f64) -> f64 {
 
 /// Nearest candidate along a ray from `from` (within 0.3 rad of its direction) whose own
 /// grid lines include the ray's direction.
-fn neighbour_along(cands: &[Candidate], from: usize, dir: f64) -> Option<usize> {
+fn neighbour_along(cands: &[Candidate], from: usize, dir: f64, min_dist: f64) -> Option<usize> {
     let p = cands[from].p;
     let mut best: Option<(f64, usize)> = None;
     for (j, c) in cands.iter().enumerate() {
@@ -415,7 +457,7 @@ fn neighbour_along(cands: &[Candidate], from: usize, dir: f64) -> Option<usize> 
         }
         let d = c.p - p;
         let dist = d.norm();
-        if dist < 4.0 {
+        if dist < min_dist {
             continue;
         }
         let a = d.y.atan2(d.x);
@@ -465,12 +507,12 @@ fn rotate(g: &Grid) -> Grid {
         .collect()
 }
 
-fn seed_grid(cands: &[Candidate], s: usize) -> Option<Grid> {
+fn seed_grid(cands: &[Candidate], s: usize, min_dist: f64) -> Option<Grid> {
     let rays = cands[s].rays;
-    let right = neighbour_along(cands, s, rays[0])?;
-    let down = neighbour_along(cands, s, rays[1])?;
-    let left = neighbour_along(cands, s, rays[2])?;
-    let up = neighbour_along(cands, s, rays[3])?;
+    let right = neighbour_along(cands, s, rays[0], min_dist)?;
+    let down = neighbour_along(cands, s, rays[1], min_dist)?;
+    let left = neighbour_along(cands, s, rays[2], min_dist)?;
+    let up = neighbour_along(cands, s, rays[3], min_dist)?;
     let p = cands[s].p;
     let steps = [right, down, left, up].map(|k| (cands[k].p - p).norm());
     let smin = steps.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -569,7 +611,7 @@ fn find_grid(
         if in_grid[s] {
             continue;
         }
-        let Some(seed) = seed_grid(cands, s) else {
+        let Some(seed) = seed_grid(cands, s, 0.8 * opts.ring_radius) else {
             continue;
         };
         tried += 1;
