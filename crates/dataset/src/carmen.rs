@@ -305,6 +305,21 @@ fn reference_poses(
 
 /// Imports a CARMEN log (plain or `.gz`) as a dataset with a laser and a trajectory.
 ///
+/// # Example
+/// ```
+/// use cps_dataset::{CarmenImportOptions, CarmenReference, import_carmen};
+/// let data = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/carmen"));
+/// let reference = CarmenReference::JoinTable(data.join("csail-reference-poses-first200.txt"));
+/// let (ds, stats) = import_carmen(
+///     &data.join("mit-csail-first200.clf.gz"),
+///     &reference,
+///     &CarmenImportOptions::default(),
+/// )?;
+/// assert_eq!((ds.steps(), stats.steps_with_reference), (200, 30));
+/// assert_eq!(ds.manifest.laser.as_ref().map(|l| l.beams), Some(361));
+/// # Ok::<(), cps_dataset::DatasetError>(())
+/// ```
+///
 /// # Errors
 /// Missing files, parse errors naming file and line, a log without scans, a join table
 /// from another log (logger times differ).

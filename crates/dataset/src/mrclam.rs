@@ -187,6 +187,17 @@ fn advance(x: &mut Location, v: f64, w: f64, dt: f64) {
 /// with a landmark map, a range–bearing sensor, odometric and true locations. Each file may
 /// also be given gzip-compressed (`Robot3_Odometry.dat.gz`).
 ///
+/// # Example
+/// ```
+/// use cps_dataset::{MrclamOptions, import_mrclam};
+/// let dir = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/mrclam"));
+/// let opts = MrclamOptions { duration: Some(30.0), ..MrclamOptions::default() };
+/// let (ds, stats) = import_mrclam(dir, &opts)?;
+/// assert_eq!(ds.map.vertical_edges.len(), 15);
+/// assert!(stats.landmark_measurements > 0 && ds.landmarks.len() == stats.landmark_measurements);
+/// # Ok::<(), cps_dataset::DatasetError>(())
+/// ```
+///
 /// # Errors
 /// Missing files, parse errors (naming file and line), bad options
 /// ([`DatasetError::Invalid`]), an empty window.
