@@ -26,6 +26,14 @@ pub struct Cli {
 pub enum Command {
     /// Generate a CPS-like dataset with the simulator.
     Simulate(SimulateArgs),
+    /// Import a real log (CARMEN, UTIAS MRCLAM) into the dataset format.
+    Import(crate::commands::import::Args),
+    /// Calibrate cameras (a dataset's, images of a target, or Willson-format points).
+    Calibrate(crate::commands::calibrate::Args),
+    /// Segment laser scans into walls, corners and door frames.
+    Segment(crate::commands::segment::Args),
+    /// Extract vertical edges and their projection rays from images.
+    Edges(crate::commands::edges::Args),
     /// Run the monocular-vision EIF localization with the a priori map (paper §3).
     MonocularEif(ExperimentArgs),
     /// Run the laser SPmap EKF map building and localization (paper §4).
@@ -122,7 +130,7 @@ impl From<cps_sim::SimError> for CliError {
 }
 
 /// An error and its sources on one line.
-fn one_line(e: &dyn std::error::Error) -> String {
+pub fn one_line(e: &dyn std::error::Error) -> String {
     let mut s = e.to_string();
     let mut src = e.source();
     while let Some(c) = src {
@@ -175,7 +183,11 @@ fn dataset_dir(arg: &Option<PathBuf>) -> Result<PathBuf, CliError> {
     }
 }
 
-fn load(dir: &Path) -> Result<Dataset, CliError> {
+/// Loads a dataset, with a one-line error naming the directory when it is missing.
+///
+/// # Errors
+/// [`CliError::Input`].
+pub fn load(dir: &Path) -> Result<Dataset, CliError> {
     if !dir.exists() {
         return Err(CliError::Input(format!(
             "{}: no such dataset directory",
@@ -202,6 +214,10 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             out: PathBuf::from("out"),
         }),
         Some(Command::Simulate(a)) => simulate(&a),
+        Some(Command::Import(a)) => crate::commands::import::run(&a),
+        Some(Command::Calibrate(a)) => crate::commands::calibrate::run(&a),
+        Some(Command::Segment(a)) => crate::commands::segment::run(&a),
+        Some(Command::Edges(a)) => crate::commands::edges::run(&a),
         Some(Command::MonocularEif(a)) => {
             let dir = dataset_dir(&a.dataset)?;
             let ds = load(&dir)?;

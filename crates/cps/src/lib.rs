@@ -12,6 +12,7 @@ pub use cps_spmodel as spmodel;
 pub use cps_vision as vision;
 
 pub mod cli;
+pub mod commands;
 pub mod eval;
 pub mod experiments;
 pub mod io;
