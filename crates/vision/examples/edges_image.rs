@@ -1,11 +1,16 @@
 //! Vertical edges of an image file: counts, timing, and an overlay PNG.
 //!
-//! `cargo run --release -p cps-vision --example edges_image -- <image> [out.png] [estimate]`
+//! `cargo run --release -p cps-vision --example edges_image -- <image|rendered> [out.png]
+//! [estimate] [low=<gl/px>] [high=<gl/px>]` (`rendered`: a seeded 640 × 480 indoor scene of
+//! the test renderer).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::Instant;
 
 use cps_vision::edges::{EdgeDetector, EdgeOptions, VerticalReference, to_gray};
+
+#[path = "../tests/edges_render/mod.rs"]
+mod edges_render;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -16,23 +21,37 @@ fn main() {
         )
         .to_string()
     });
-    let img = image::open(&path).expect("cannot read the image");
-    let gray = to_gray(&img).unwrap().into_owned();
+    let gray = if path == "rendered" {
+        edges_render::random_scene(1, 640, 480).render()
+    } else {
+        let img = image::open(&path).expect("cannot read the image");
+        to_gray(&img).unwrap().into_owned()
+    };
     let mut opts = EdgeOptions::default();
+    for a in &args {
+        if let Some(v) = a.strip_prefix("low=") {
+            opts.low_threshold = v.parse().unwrap();
+        }
+        if let Some(v) = a.strip_prefix("high=") {
+            opts.high_threshold = v.parse().unwrap();
+        }
+    }
     if args.iter().any(|a| a == "estimate") {
         opts.vertical = VerticalReference::Estimate;
     }
     let mut det = EdgeDetector::new(opts).unwrap();
     let mut edges = det.detect(&gray, None).unwrap();
-    let runs = 50;
+    let runs = 200;
+    let cpu0 = thread_cpu_ns();
     let t = Instant::now();
     for _ in 0..runs {
         edges = det.detect(&gray, None).unwrap();
     }
     let dt = t.elapsed().as_secs_f64() / f64::from(runs) * 1e3;
+    let cpu = (thread_cpu_ns() - cpu0) as f64 / f64::from(runs) * 1e-6;
     let long40 = edges.iter().filter(|e| e.length >= 40.0).count();
     println!(
-        "{path}: {}x{}, {} vertical edges ({long40} ≥ 40 px), {dt:.3} ms per image",
+        "{path}: {}x{}, {} vertical edges ({long40} ≥ 40 px), {dt:.3} ms per image (wall), {cpu:.3} ms (thread CPU)",
         gray.width(),
         gray.height(),
         edges.len()
@@ -50,7 +69,7 @@ fn main() {
             e.polarity
         );
     }
-    if let Some(out) = args.get(2) {
+    if let Some(out) = args.get(2).filter(|a| a.ends_with(".png")) {
         let mut rgb = image::DynamicImage::ImageLuma8(gray.clone()).to_rgb8();
         for e in &edges {
             let n = e.length.ceil() as usize + 1;
@@ -70,4 +89,13 @@ fn main() {
         }
         rgb.save(out).unwrap();
     }
+}
+
+/// CPU time of this thread (ns) from `/proc/thread-self/schedstat` (0 where unavailable):
+/// on a shared machine the wall clock includes the time other processes hold the core.
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
 }
