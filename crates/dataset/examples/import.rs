@@ -78,6 +78,7 @@ fn main() {
     let t_load = t.elapsed();
     assert_eq!(back, ds, "round trip");
     println!("{}", ds.manifest.description);
+    println!("{}", back.summary());
     println!(
         "{} steps; import {t_import:.2?}, write {t_write:.2?}, load {t_load:.2?}; {} bytes in {}",
         ds.steps(),

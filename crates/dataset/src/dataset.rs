@@ -117,6 +117,67 @@ impl Dataset {
         Some((u, cov))
     }
 
+    /// A few lines for humans: name, source, steps and duration, sensors, map, ground truth.
+    pub fn summary(&self) -> String {
+        let m = &self.manifest;
+        let duration = match (self.trajectory.first(), self.trajectory.last()) {
+            (Some(a), Some(b)) => b.time - a.time,
+            _ => 0.0,
+        };
+        // Along the steps that have a true location.
+        let truths: Vec<_> = self.trajectory.iter().filter_map(|s| s.truth).collect();
+        let path = truths
+            .windows(2)
+            .fold(0.0, |acc, w| acc + w[0].distance(&w[1]));
+        let with_truth = self.trajectory.iter().filter(|s| s.truth.is_some()).count();
+        let mut out = format!(
+            "{} ({:?}, {}): {} steps over {:.1} s\n",
+            m.name,
+            m.source.kind,
+            m.source.origin,
+            self.steps(),
+            duration
+        );
+        if let Some(l) = &m.laser {
+            out += &format!(
+                "laser: {}, {} beams from {:.1}° by {:.2}°, range [{}, {}) m, σ {} m\n",
+                l.model,
+                l.beams,
+                l.first_angle.to_degrees(),
+                l.angle_increment.to_degrees(),
+                l.min_range,
+                l.max_range,
+                l.range_sigma
+            );
+        }
+        for c in &m.cameras {
+            let n = self.images.iter().filter(|r| r.camera == c.name).count();
+            out += &format!(
+                "camera {}: {}×{} px, f {} mm, κ1 {:e}; {n} images\n",
+                c.name, c.width, c.height, c.model.f, c.model.kappa1
+            );
+        }
+        if !self.calibration.is_empty() {
+            out += &format!("calibration images: {}\n", self.calibration.len());
+        }
+        if m.landmark_sensor.is_some() {
+            out += &format!("landmark measurements: {}\n", self.landmarks.len());
+        }
+        out += &format!(
+            "map: {} vertical edges, {} walls\n",
+            self.map.vertical_edges.len(),
+            self.map.walls.len()
+        );
+        out += &format!(
+            "true locations: {with_truth} of {} steps ({}), true path {path:.1} m",
+            self.steps(),
+            m.ground_truth
+                .as_ref()
+                .map_or("none", |g| g.source.as_str())
+        );
+        out
+    }
+
     /// The scan of step `k`, if the dataset has a laser.
     pub fn scan(&self, k: usize) -> Option<&ScanRecord> {
         self.scans.get(k)

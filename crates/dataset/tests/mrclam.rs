@@ -112,6 +112,12 @@ fn window_and_round_trip() {
     )
     .unwrap();
     assert!((ds.trajectory.last().unwrap().time - 30.0).abs() < 1e-6);
+    let summary = ds.summary();
+    assert!(summary.contains("over 30.0 s"), "{summary}");
+    assert!(
+        summary.contains("map: 15 vertical edges, 0 walls"),
+        "{summary}"
+    );
     assert!(
         ds.trajectory
             .windows(2)
