@@ -410,6 +410,12 @@ pub struct LaserCameraCalibration {
     pub chi2: f64,
 }
 
+/// The laser–camera constraint of one sighting at `x = (x, y, φ)` of `x_CL` (module docs):
+/// its value fᵢ, its variance ρᵢ²σθ² + gᵢCᵢgᵢᵀ and its analytic gradient ∂fᵢ/∂x.
+pub fn laser_camera_constraint(s: &EdgeSighting, x: &Vector3<f64>) -> (f64, f64, Vector3<f64>) {
+    sighting_terms(s, x)
+}
+
 fn sighting_terms(s: &EdgeSighting, x: &Vector3<f64>) -> (f64, f64, Vector3<f64>) {
     let (st, ct) = s.bearing.sin_cos();
     let (sp, cp) = x[2].sin_cos();

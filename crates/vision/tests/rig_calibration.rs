@@ -216,3 +216,80 @@ fn laser_camera_bad_input() {
     let e = calibrate_laser_camera(&same).unwrap_err();
     assert!(matches!(e, VisionError::Degenerate { .. }), "{e:?}");
 }
+
+mod properties {
+    use super::*;
+    use cps_spmodel::numerical_jacobian;
+    use cps_vision::rig::{camera_location_in_pattern, laser_camera_constraint};
+    use nalgebra::DVector;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The analytic gradient of the laser–camera constraint equals a numerical one.
+        #[test]
+        fn constraint_gradient_matches_numerical(
+            x in -500.0..500.0f64, y in -500.0..500.0f64, phi in -3.0..3.0f64,
+            bearing in -0.8..0.8f64, px in 500.0..4000.0f64, py in -2000.0..2000.0f64,
+        ) {
+            let s = EdgeSighting {
+                bearing,
+                sigma_bearing: 1e-3,
+                point_l: Vector2::new(px, py),
+                cov_l: Matrix2::identity() * 25.0,
+            };
+            let x0 = Vector3::new(x, y, phi);
+            let (_, _, j) = laser_camera_constraint(&s, &x0);
+            let num = numerical_jacobian(
+                |v: &DVector<f64>| DVector::from_element(1, laser_camera_constraint(&s, &Vector3::new(v[0], v[1], v[2])).0),
+                &DVector::from_vec(vec![x, y, phi]),
+                1e-6,
+            );
+            for k in 0..3 {
+                prop_assert!((j[k] - num[(0, k)]).abs() < 1e-5 * (1.0 + j[k].abs()), "{k}: {} vs {}", j[k], num[(0, k)]);
+            }
+        }
+
+        /// A placement seen from itself is the identity; mapping a → b → a is the identity.
+        #[test]
+        fn placement_frames_compose(
+            ax in -2000.0..2000.0f64, ay in -2000.0..2000.0f64, aphi in -3.1..3.1f64, az in 0.0..1500.0f64,
+            bx in -2000.0..2000.0f64, by in -2000.0..2000.0f64, bphi in -3.1..3.1f64, bz in 0.0..1500.0f64,
+        ) {
+            let a = PatternPlacement { x_rp: Location::new(ax, ay, aphi), z: az, cov: Matrix3::zeros() };
+            let b = PatternPlacement { x_rp: Location::new(bx, by, bphi), z: bz, cov: Matrix3::zeros() };
+            let (r, t) = a.to_frame_of(&a);
+            prop_assert!((r - Matrix3::identity()).norm() < 1e-12 && t.norm() < 1e-9);
+            let (rab, tab) = a.to_frame_of(&b);
+            let (rba, tba) = b.to_frame_of(&a);
+            prop_assert!((rba * rab - Matrix3::identity()).norm() < 1e-12);
+            prop_assert!((rba * tab + tba).norm() < 1e-8);
+        }
+
+        /// The planar camera location from (R, T) agrees with the 3D geometry: x_RP ⊕ x_PC
+        /// is the camera centre's floor projection and its axis heading in the robot frame.
+        #[test]
+        fn camera_location_matches_3d(
+            cx in 0.0..500.0f64, cy in -300.0..300.0f64, cphi in -1.0..1.0f64,
+            d in 500.0..1500.0f64, turn in -0.4..0.4f64, tilt in -0.2..0.2f64,
+        ) {
+            let x_rc = Location::new(cx, cy, cphi);
+            let ahead = x_rc.compose(&Location::new(d, 100.0, 0.0));
+            let p = PatternPlacement { x_rp: Location::new(ahead.x, ahead.y, cphi + turn), z: 700.0, cov: Matrix3::zeros() };
+            // Camera rows in the robot frame, pitched by `tilt` about its x axis.
+            let (s, c) = cphi.sin_cos();
+            let (st, ct) = tilt.sin_cos();
+            let xr = Vector3::new(s, -c, 0.0);
+            let zr0 = Vector3::new(c, s, 0.0);
+            let yr0 = Vector3::new(0.0, 0.0, -1.0);
+            let zr = zr0 * ct + yr0 * st;
+            let yr = zr.cross(&xr);
+            let r_cr = Matrix3::from_rows(&[xr.transpose(), yr.transpose(), zr.transpose()]);
+            let (r_rp, t_rp) = p.pose_in_robot();
+            let c_r = Vector3::new(cx, cy, 600.0);
+            let (r, t) = (r_cr * r_rp, r_cr * (t_rp - c_r));
+            let got = p.x_rp.compose(&camera_location_in_pattern(&r, &t));
+            prop_assert!((got.x - cx).abs() < 1e-6 && (got.y - cy).abs() < 1e-6, "{got:?}");
+            prop_assert!(cps_spmodel::normalize_angle(got.phi - cphi).abs() < 1e-9);
+        }
+    }
+}
