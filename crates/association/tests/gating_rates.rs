@@ -121,3 +121,49 @@ fn ray_point_rejects_alpha() {
 fn edge_edge_rejects_alpha() {
     check(EntityKind::Edge, EntityKind::Edge, 2.0, 3);
 }
+
+#[path = "../benches/common/scene.rs"]
+mod scene;
+
+/// The joint distance of the true hypothesis, correlated through the robot and the common
+/// map error, follows χ²(dim): about α of the true hypotheses fail the joint gate.
+#[test]
+fn joint_test_of_true_hypotheses_rejects_alpha() {
+    use cps_association::CompatibilityMatrix;
+    use rand::SeedableRng;
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let mut spec = scene::SceneSpec::new(6, 20);
+    // Small errors: the linear regime, where the χ² law is exact.
+    spec.sigma_xy = 0.05;
+    spec.sigma_phi = 0.5f64.to_radians();
+    let wide = ChiSquareGate::new(1e-12).unwrap();
+    let gate = ChiSquareGate::new(0.05).unwrap();
+    let trials = 1500;
+    let (mut rejected, mut sum_ratio) = (0usize, 0.0);
+    for _ in 0..trials {
+        let sc = scene::generate(&spec, &mut rng);
+        let compat = CompatibilityMatrix::compute(&sc.model, &sc.p, &wide).unwrap();
+        let pairs: Vec<(usize, usize)> = sc
+            .truth
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| t.map(|j| (i, j)))
+            .collect();
+        let (d2, dim) = compat.joint_d2(&sc.p, &pairs).unwrap();
+        assert_eq!(dim, 12);
+        sum_ratio += d2 / dim as f64;
+        rejected += usize::from(!gate.accepts(d2, dim));
+    }
+    let rate = rejected as f64 / trials as f64;
+    let sd = (0.05f64 * 0.95 / trials as f64).sqrt();
+    assert!(
+        (rate - 0.05).abs() < 4.0 * sd + 0.003,
+        "joint rejection rate {rate}"
+    );
+    // E[D²/dim] = 1 with sd √(2/dim)/√N.
+    let mean = sum_ratio / trials as f64;
+    assert!(
+        (mean - 1.0).abs() < 4.0 * (2.0f64 / 12.0).sqrt() / (trials as f64).sqrt() + 0.01,
+        "mean D²/dim {mean}"
+    );
+}
