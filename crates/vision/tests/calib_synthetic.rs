@@ -303,6 +303,9 @@ fn chessboard_views(noise_px: f64, seed: u64) -> (Camera, Vec<CalibrationPoints>
         ([-0.2, 0.45, 1.2], [-20.0, -110.0, 430.0]),
         ([0.6, 0.3, -0.4], [-120.0, -40.0, 500.0]),
         ([0.1, -0.6, -1.4], [-60.0, 60.0, 470.0]),
+        // seen head-on and nearly so (2°): no f, Tz of their own in Tsai's method
+        ([0.0, 0.0, 0.2], [-100.0, -60.0, 450.0]),
+        ([0.03, -0.02, -0.1], [-90.0, -70.0, 430.0]),
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut views = Vec::new();
@@ -348,7 +351,7 @@ fn multi_view_planar_calibration() {
     assert_eq!(cal.outlier_views, vec![2]);
     let u = cal.uncertainty.unwrap();
     assert!(u.std_of("f").unwrap() > 0.0);
-    assert!(u.std_of("Tz[5]").unwrap() > 0.0);
+    assert!(u.std_of("Tz[7]").unwrap() > 0.0);
     assert!(matches!(
         calibrate_planar_views(&start, &[], &MultiViewOptions::default()),
         Err(VisionError::TooFewPoints { .. })

@@ -16,7 +16,11 @@ const MAX_CONDITION: f64 = 1e12;
 
 /// Smallest sine of the target plane's tilt against the image plane (0.5°) below which
 /// coplanar calibration is reported as degenerate.
-const MIN_TILT: f64 = 0.0087;
+pub(crate) const MIN_TILT: f64 = 0.0087;
+
+/// Sine of the tilt (5°) below which a multi-view start takes f and Tz from the other
+/// views.
+pub(crate) const HEAD_ON_TILT: f64 = 0.087;
 
 /// The result of the linear stages: everything but the refinement of f, Tz, κ1.
 #[derive(Debug, Clone)]
@@ -34,6 +38,8 @@ pub(crate) struct LinearEstimate {
     pub tz: f64,
     /// sx (estimated for non-coplanar data, the sensor's value otherwise).
     pub sx: f64,
+    /// Multi-view mode only: the plane is seen nearly head-on, f and Tz not estimated.
+    pub head_on: bool,
     /// Distorted sensor coordinates of the points with the final sx \[mm\].
     pub xd: Vec<f64>,
     /// Same, y \[mm\].
@@ -272,6 +278,7 @@ pub(crate) fn coplanar_alternative(
 
 /// Coplanar linear stages (Willson's `cc_compute_*`): the world points must have z = 0.
 pub(crate) fn coplanar(
+    min_tilt: f64,
     sensor: &SensorConstants,
     world: &[Point3<f64>],
     image: &[Point2<f64>],
@@ -354,6 +361,21 @@ pub(crate) fn coplanar(
         r3 * r4 - r1 * r6,
         r1 * r5 - r2 * r4,
     );
+    // multi-view mode (min_tilt = 0): a view seen nearly head-on gets no f, Tz of its own
+    // (they are not separable); the caller supplies them from the other views
+    if min_tilt == 0.0 && r[(2, 0)].hypot(r[(2, 1)]) < HEAD_ON_TILT {
+        return Ok(LinearEstimate {
+            r,
+            tx,
+            ty,
+            f: 0.0,
+            tz: 0.0,
+            sx: sensor.sx,
+            xd,
+            yd,
+            head_on: true,
+        });
+    }
     let (mut f, mut tz) = approximate_f_tz(&r, ty, world, &yd)?;
     if f < 0.0 {
         // the other solution of the orthonormal matrix (§III-B stage 1 step iii)
@@ -373,7 +395,7 @@ pub(crate) fn coplanar(
     check_ty(ty, tz)?;
     // a plane seen (nearly) head-on: r7, r8 vanish and f, Tz are not separable
     let tilt = r[(2, 0)].hypot(r[(2, 1)]);
-    if tilt < MIN_TILT {
+    if tilt < min_tilt {
         return Err(VisionError::DegenerateCalibration {
             reason: format!(
                 "the target plane is seen head-on (tilt {:.3}°): f and Tz cannot be separated; \
@@ -391,6 +413,7 @@ pub(crate) fn coplanar(
         sx: sensor.sx,
         xd,
         yd,
+        head_on: false,
     })
 }
 
@@ -489,5 +512,6 @@ pub(crate) fn noncoplanar(
         sx,
         xd,
         yd,
+        head_on: false,
     })
 }

@@ -287,17 +287,34 @@ pub const MIN_POINTS_NONCOPLANAR: usize = 7;
 /// Minimum points of the full optimisation.
 pub const MIN_POINTS_FULL: usize = 11;
 
+/// Multi-view start: views tilted less than this (sine of the angle, 5°) against the image
+/// plane do not vote for the shared f.
+const MULTI_VIEW_MIN_TILT: f64 = linear::HEAD_ON_TILT;
+
 fn basic_camera(
+    min_tilt: f64,
     sensor: &SensorConstants,
     points: &CalibrationPoints,
     coplanar: bool,
     settings: &WillsonLmSettings,
 ) -> Result<(Camera, usize, String)> {
     let mut lin = if coplanar {
-        linear::coplanar(sensor, &points.world, &points.image)?
+        linear::coplanar(min_tilt, sensor, &points.world, &points.image)?
     } else {
         linear::noncoplanar(sensor, &points.world, &points.image)?
     };
+    if lin.head_on {
+        // placeholders, replaced by the multi-view start
+        let rpy = rpy_from_rotation(&lin.r);
+        let camera = Camera {
+            sensor: *sensor,
+            f: 1.0,
+            kappa1: 0.0,
+            r: rotation_from_rpy(rpy[0], rpy[1], rpy[2]),
+            t: Vector3::new(lin.tx, lin.ty, 1.0),
+        };
+        return Ok((camera, 0, "head-on view: f, Tz from the other views".into()));
+    }
     if !coplanar && !settings.willson_tx {
         lin.tx /= lin.sx; // Tsai 1987, §III-C: Tx = U4 Ty / sx
     }
@@ -361,7 +378,8 @@ pub fn calibrate_coplanar_with(
     points.validate(0)?;
     points.check_count("coplanar Tsai calibration", MIN_POINTS_COPLANAR)?;
     points.check_coplanar(0)?;
-    let (camera, evaluations, termination) = basic_camera(sensor, points, true, settings)?;
+    let (camera, evaluations, termination) =
+        basic_camera(linear::MIN_TILT, sensor, points, true, settings)?;
     finish_basic(camera, points, Method::Coplanar, evaluations, termination)
 }
 
@@ -391,7 +409,8 @@ pub fn calibrate_noncoplanar_with(
     sensor.validate()?;
     points.validate(0)?;
     points.check_count("non-coplanar Tsai calibration", MIN_POINTS_NONCOPLANAR)?;
-    let (camera, evaluations, termination) = basic_camera(sensor, points, false, settings)?;
+    let (camera, evaluations, termination) =
+        basic_camera(linear::MIN_TILT, sensor, points, false, settings)?;
     finish_basic(
         camera,
         points,
@@ -432,7 +451,7 @@ fn full_single(
     if coplanar {
         points.check_coplanar(0)?;
     }
-    let (start, _, _) = basic_camera(sensor, points, coplanar, &options.basic)?;
+    let (start, _, _) = basic_camera(linear::MIN_TILT, sensor, points, coplanar, &options.basic)?;
     let free = full::Free {
         center: options.fit_center,
         sx: options.fit_sx && !coplanar,
@@ -565,12 +584,14 @@ pub struct MultiViewCalibration {
 /// (Cx, Cy), (sx) and each view's R, T on the distorted pixel error.
 ///
 /// `views[v]` holds the target points of image v (mm, z = 0) and their image positions
-/// (pixels). The start of the shared f is the median of the per-view estimates.
+/// (pixels). The start of the shared f is the median of the estimates of the views tilted
+/// by 5° or more; views seen (nearly) head-on are accepted: their R, Tx, Ty come from the
+/// radial alignment constraint and their Tz from the shared f.
 ///
 /// # Errors
 /// [`VisionError::TooFewPoints`] (no view, or a view with < 5 points),
 /// [`VisionError::NotCoplanar`], invalid data, [`VisionError::DegenerateCalibration`]
-/// when a view is degenerate for Tsai's method (seen head-on, collinear points, …),
+/// when a view is degenerate (collinear points, …) or no view is tilted by 5°,
 /// [`VisionError::NoConvergence`].
 pub fn calibrate_planar_views(
     sensor: &SensorConstants,
@@ -591,7 +612,7 @@ pub fn calibrate_planar_views(
         view.check_count("multi-view calibration (per view)", MIN_POINTS_COPLANAR)?;
         view.check_coplanar(v)?;
         let (cam, _, _) =
-            basic_camera(sensor, view, true, &options.full.basic).map_err(|e| match e {
+            basic_camera(0.0, sensor, view, true, &options.full.basic).map_err(|e| match e {
                 VisionError::DegenerateCalibration { reason } => {
                     VisionError::DegenerateCalibration {
                         reason: format!("view {v}: {reason}"),
@@ -601,13 +622,47 @@ pub fn calibrate_planar_views(
             })?;
         starts.push(cam);
     }
-    // shared start: the median f (robust to a badly conditioned view), κ1 = 0; each
-    // view's Tz rescaled with its own f so that the image scale is kept
-    let mut fs: Vec<f64> = starts.iter().map(|c| c.f).collect();
+    // Shared start: the median f of the views seen at a useful tilt (≥ 5°: f and Tz are
+    // separable there), κ1 = 0. A view seen (nearly) head-on, or whose f is off by more
+    // than 30 %, keeps its R, Tx, Ty from the radial alignment constraint (reliable at any
+    // tilt) and gets Tz from the y equations with f fixed:
+    // Tz = Σ Yd (f y_c' − w_c Yd) / Σ Yd².
+    let tilted: Vec<f64> = starts
+        .iter()
+        .filter(|c| c.r[(2, 0)].hypot(c.r[(2, 1)]) >= MULTI_VIEW_MIN_TILT)
+        .map(|c| c.f)
+        .collect();
+    if tilted.is_empty() {
+        return Err(VisionError::DegenerateCalibration {
+            reason: format!(
+                "multi-view calibration: no view is tilted by {:.0}° or more against the \
+                 image plane, f cannot be separated from the distances",
+                MULTI_VIEW_MIN_TILT.asin().to_degrees()
+            ),
+        });
+    }
+    let mut fs = tilted;
     fs.sort_by(f64::total_cmp);
     let f0 = fs[fs.len() / 2];
-    for c in &mut starts {
-        c.t.z *= f0 / c.f;
+    for (c, view) in starts.iter_mut().zip(views) {
+        let tilt = c.r[(2, 0)].hypot(c.r[(2, 1)]);
+        if tilt < MULTI_VIEW_MIN_TILT || (c.f / f0 - 1.0).abs() > 0.3 {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (p, q) in view.world.iter().zip(&view.image) {
+                let yd = sensor.dpy() * (q.y - sensor.cy);
+                let yc = c.r[(1, 0)] * p.x + c.r[(1, 1)] * p.y + c.t.y;
+                let wc = c.r[(2, 0)] * p.x + c.r[(2, 1)] * p.y;
+                num += yd * (f0 * yc - wc * yd);
+                den += yd * yd;
+            }
+            if den > 0.0 && num / den > 0.0 {
+                c.t.z = num / den;
+            } else {
+                c.t.z *= f0 / c.f;
+            }
+        } else {
+            c.t.z *= f0 / c.f;
+        }
         c.f = f0;
         c.kappa1 = 0.0;
     }
