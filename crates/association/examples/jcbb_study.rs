@@ -87,7 +87,7 @@ fn main() {
             if twins > 0.0 { " twins 50 %" } else { "" }
         );
         let (mut ok, mut right, mut times, mut nodes, mut hit) =
-            ([0usize; 4], [0usize; 4], Vec::new(), Vec::new(), 0);
+            ([0usize; 5], [0usize; 5], Vec::new(), Vec::new(), 0);
         let (mut times2, mut hit2) = (Vec::new(), 0);
         let total = runs * (n_obs + clutter);
         for _ in 0..runs {
@@ -103,13 +103,23 @@ fn main() {
             let nn = nearest_neighbour(&compat, &s.p, &gate).unwrap();
             let uc =
                 unique_candidate(&compat, &s.p, &gate, UniqueCandidateOptions::default()).unwrap();
+            let ucc = unique_candidate(
+                &compat,
+                &s.p,
+                &gate,
+                UniqueCandidateOptions {
+                    conditional: true,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
             // Second pass, linearised at the state corrected by the first hypothesis.
             let (t2, relin) =
                 min_time(|| jcbb_relinearized(&s.model, &s.p, &gate, &opts, 1).unwrap());
             let jc2 = relin.result;
             times2.push(t2);
             hit2 += usize::from(!jc2.is_complete());
-            for (k, h) in [&jc.hypothesis, &nn, &uc, &jc2.hypothesis]
+            for (k, h) in [&jc.hypothesis, &nn, &uc, &jc2.hypothesis, &ucc]
                 .into_iter()
                 .enumerate()
             {
@@ -134,6 +144,7 @@ fn main() {
             "nearest neighbour",
             "unique candidate (1 state)",
             "jcbb_relinearized (1 extra pass)",
+            "unique candidate (conditional rounds)",
         ];
         for (k, label) in labels.iter().enumerate() {
             let timing = if k == 0 {

@@ -21,6 +21,13 @@ pub struct UniqueCandidateOptions {
     /// Also require the feature to be compatible with only one remaining observation
     /// (stricter than the paper; default `false`, the paper's rule).
     pub require_mutual: bool,
+    /// Condition each round on the pairings of the earlier rounds, with the one
+    /// compatibility matrix computed at the prior: a candidate c counts only if
+    /// `D²_{ℋ∪c} − D²_ℋ ≤ χ²_{m,α}` for the pairings ℋ accepted so far — what a linear
+    /// filter update between the rounds would give, without running the filter. Default
+    /// `false`: the caller updates the state and recomputes the matrix between rounds, as
+    /// the paper does.
+    pub conditional: bool,
 }
 
 /// The pairings accepted in one round, with their joint `D²` at the state of the round.
@@ -147,23 +154,47 @@ impl UniqueCandidate {
         }
         compat.validate()?;
         self.alpha = gate.alpha();
+        // The pairings so far (conditional mode) and their joint D².
+        let earlier: Vec<(usize, usize)> = if self.options.conditional {
+            self.pairing
+                .iter()
+                .enumerate()
+                .filter_map(|(i, p)| p.map(|j| (i, j)))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (d2_earlier, _) = compat.joint_d2(p, &earlier)?;
         // For each remaining observation: its compatible unused features.
-        let mut sole: Vec<(usize, usize)> = Vec::new();
-        let mut obs_per_feature = vec![0usize; self.feature_used.len()];
-        let mut sole_per_feature = vec![0usize; self.feature_used.len()];
+        let mut free_lists: Vec<(usize, Vec<usize>)> = Vec::new();
         for (i, cands) in compat.candidates.iter().enumerate() {
             if self.pairing[i].is_some() {
                 continue;
             }
-            let mut free = cands.iter().filter(|c| !self.feature_used[c.feature]);
-            let first = free.next();
-            let more = free.next().is_some();
+            let mut free = Vec::new();
             for c in cands.iter().filter(|c| !self.feature_used[c.feature]) {
-                obs_per_feature[c.feature] += 1;
+                if self.options.conditional && !earlier.is_empty() {
+                    let mut h = earlier.clone();
+                    h.push((i, c.feature));
+                    let (d2, _) = compat.joint_d2(p, &h)?;
+                    if !gate.accepts(d2 - d2_earlier, c.lin.dim()) {
+                        continue;
+                    }
+                }
+                free.push(c.feature);
             }
-            if let (Some(c), false) = (first, more) {
-                sole.push((i, c.feature));
-                sole_per_feature[c.feature] += 1;
+            free_lists.push((i, free));
+        }
+        let mut sole: Vec<(usize, usize)> = Vec::new();
+        let mut obs_per_feature = vec![0usize; self.feature_used.len()];
+        let mut sole_per_feature = vec![0usize; self.feature_used.len()];
+        for (i, free) in &free_lists {
+            for &j in free {
+                obs_per_feature[j] += 1;
+            }
+            if let [j] = free.as_slice() {
+                sole.push((*i, *j));
+                sole_per_feature[*j] += 1;
             }
         }
         let pairs: Vec<(usize, usize)> = sole
@@ -173,7 +204,20 @@ impl UniqueCandidate {
                     && (!self.options.require_mutual || obs_per_feature[j] == 1)
             })
             .collect();
-        let (joint_d2, dim) = compat.joint_d2(p, &pairs)?;
+        let (joint_d2, dim) = if self.options.conditional && !earlier.is_empty() {
+            // The round's share of the joint distance: D²(earlier ∪ round) − D²(earlier).
+            let mut all = earlier.clone();
+            all.extend_from_slice(&pairs);
+            let (d2_all, _) = compat.joint_d2(p, &all)?;
+            let dim: usize = pairs
+                .iter()
+                .filter_map(|&(i, j)| compat.candidate(i, j))
+                .map(|c| c.lin.dim())
+                .sum();
+            (d2_all - d2_earlier, dim)
+        } else {
+            compat.joint_d2(p, &pairs)?
+        };
         for &(i, j) in &pairs {
             self.pairing[i] = Some(j);
             self.feature_used[j] = true;

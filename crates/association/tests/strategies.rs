@@ -136,6 +136,31 @@ fn unique_candidate_rounds_with_state_update() {
     assert!((model.x_wr.x + 0.1).abs() < 0.02);
 }
 
+/// The same rounds conditioned on the earlier pairings, without a filter in between.
+#[test]
+fn conditional_unique_candidate_rounds() {
+    let (model, p) = twin_corner_scene();
+    let gate = ChiSquareGate::default();
+    let compat = CompatibilityMatrix::compute(&model, &p, &gate).unwrap();
+    let opts = UniqueCandidateOptions {
+        conditional: true,
+        ..Default::default()
+    };
+    let mut uc = UniqueCandidate::with_options(5, 5, opts);
+    let r1 = uc.round(&compat, &p, &gate).unwrap();
+    let r2 = uc.round(&compat, &p, &gate).unwrap();
+    let r3 = uc.round(&compat, &p, &gate).unwrap();
+    assert_eq!((r1.pairs.len(), r2.pairs.len(), r3.pairs.len()), (3, 2, 0));
+    let h = uc.hypothesis();
+    assert_eq!(h.pairing, (0..5).map(Some).collect::<Vec<_>>());
+    // The rounds' shares add up to the joint distance of the whole hypothesis.
+    let (d2, dim) = compat.joint_d2(&p, &h.pairs()).unwrap();
+    assert_relative_eq!(h.joint_d2, d2, max_relative = 1e-9);
+    assert_eq!(h.dim, dim);
+    let one_shot = unique_candidate(&compat, &p, &gate, opts).unwrap();
+    assert_eq!(one_shot.pairing, h.pairing);
+}
+
 #[test]
 fn spurious_observations_left_unpaired() {
     let map = [
