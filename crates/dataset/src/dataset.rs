@@ -183,18 +183,18 @@ impl Dataset {
         self.scans.get(k)
     }
 
-    /// The landmark measurements of step `k`.
+    /// The landmark measurements of step `k` (rows sorted by step, as validation demands).
     pub fn landmarks_at(&self, k: usize) -> &[RangeBearing] {
         let a = self.landmarks.partition_point(|m| m.step < k);
         let b = self.landmarks.partition_point(|m| m.step <= k);
-        &self.landmarks[a..b]
+        self.landmarks.get(a..b).unwrap_or(&[])
     }
 
     /// The images of step `k` (any camera).
     pub fn images_at(&self, k: usize) -> &[ImageRecord] {
         let a = self.images.partition_point(|m| m.step < k);
         let b = self.images.partition_point(|m| m.step <= k);
-        &self.images[a..b]
+        self.images.get(a..b).unwrap_or(&[])
     }
 
     /// The relative path of camera `camera`'s image at step `k`.

@@ -252,6 +252,14 @@ pub fn import_mrclam(dir: &Path, options: &MrclamOptions) -> Result<(Dataset, Mr
     let t_end = o
         .duration
         .map_or(last_data, |d| (t_start + d).min(last_data));
+    // A corrupt time stamp could ask for billions of fill-in steps: refuse beyond 10⁷.
+    if (t_end - t_start) / o.max_step_period > 1e7 {
+        return Err(DatasetError::invalid(
+            &opath,
+            "window",
+            format!("window of {} s needs more than 10⁷ steps", t_end - t_start),
+        ));
+    }
     if t_end <= t_start {
         return Err(DatasetError::invalid(
             &opath,
