@@ -263,3 +263,44 @@ fn full_optimisation_beats_willson_and_recovers_truth() {
         }
     }
 }
+
+/// Against the full-precision dumps (`*_cpcc.dat`, 11 significant digits).
+#[test]
+fn basic_methods_match_willson_dumps() {
+    let sensor = SensorConstants::photometrics_star_i();
+    let mut worst = [0.0f64; 4]; // f, Tz, kappa1, (R, Tx, Ty)
+    for set in [
+        "cc_default",
+        "cc_noisefree",
+        "cc_noisefree_centered",
+        "ncc_default",
+        "ncc_noisefree",
+        "ncc_noisefree_centered",
+    ] {
+        let (cal, prog) = if set.starts_with("cc") {
+            (calibrate_coplanar(&sensor, &points(set)).unwrap(), "ccal")
+        } else {
+            (
+                calibrate_noncoplanar(&sensor, &points(set)).unwrap(),
+                "nccal",
+            )
+        };
+        let w = read_willson_camera(format!("{DIR}/{set}/{set}_{prog}_cpcc.dat")).unwrap();
+        let c = &cal.camera;
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+        worst[0] = worst[0].max(rel(c.f, w.f));
+        worst[1] = worst[1].max(rel(c.t.z, w.t.z));
+        worst[2] = worst[2].max(rel(c.kappa1, w.kappa1));
+        worst[3] = worst[3]
+            .max((c.r - w.r).norm())
+            .max(rel(c.t.x, w.t.x))
+            .max(rel(c.t.y, w.t.y));
+        assert!((c.sensor.sx - w.sensor.sx).abs() < 1e-9, "{set} sx");
+    }
+    println!(
+        "largest relative differences: f {:.1e}, Tz {:.1e}, kappa1 {:.1e}, R/Tx/Ty {:.1e}",
+        worst[0], worst[1], worst[2], worst[3]
+    );
+    // measured: f 1.7e-11, Tz 1.1e-11, kappa1 9.2e-12, R/Tx/Ty 7.1e-11
+    assert!(worst.iter().all(|w| *w < 1e-9), "{worst:?}");
+}
