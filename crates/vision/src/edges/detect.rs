@@ -44,6 +44,16 @@ struct EdgePoint {
     chain: u32,
 }
 
+/// An entry of the column → chain map: the chain whose last point lies in this column,
+/// with what linking needs inline (no chain access for rejected candidates).
+#[derive(Debug, Clone, Copy)]
+struct Owner {
+    id: u32,
+    row: u32,
+    u: f32,
+    slope: f32,
+}
+
 /// A chain under construction.
 #[derive(Debug, Clone, Copy)]
 struct Chain {
@@ -61,10 +71,6 @@ struct Chain {
 }
 
 impl Chain {
-    fn predict(&self, row: u32) -> f64 {
-        self.last_u + self.slope * f64::from(row - self.last_row)
-    }
-
     fn extend(&mut self, row: u32, u: f64, col: u32, mag: u16) {
         self.last_row = row;
         self.last_u = u;
@@ -133,7 +139,8 @@ impl Stats {
         self.suv += u * v;
         self.svv += v * v;
         self.contrast += f64::from(p.contrast);
-        let (c, s) = cos_sin_2pi(p.u - (p.u + 0.5).floor());
+        // u ≥ 0: the cast rounds to the nearest integer column.
+        let (c, s) = cos_sin_2pi(p.u - ((p.u + 0.5) as u64) as f64);
         self.phase_cos += c;
         self.phase_sin += s;
         self.max_mag = self.max_mag.max(p.mag);
@@ -238,9 +245,10 @@ pub struct EdgeDetector {
     grad: Vec<i16>,
     points: Vec<EdgePoint>,
     chains: Vec<Chain>,
-    owner: Vec<[u32; 2]>,
+    owner: Vec<Owner>,
     cursor: Vec<u32>,
     cand: Vec<u32>,
+    mask: Vec<u8>,
     order: Vec<u32>,
     offsets: Vec<u32>,
     undist: Vec<[f64; 2]>,
@@ -266,6 +274,7 @@ impl EdgeDetector {
             owner: Vec::new(),
             cursor: Vec::new(),
             cand: Vec::new(),
+            mask: Vec::new(),
             order: Vec::new(),
             offsets: Vec::new(),
             undist: Vec::new(),
@@ -378,9 +387,12 @@ impl EdgeDetector {
         }
         self.cand.clear();
         self.cand.resize(w, 0);
+        self.mask.clear();
+        self.mask.resize(w, 0);
         let smooth = &mut self.smooth[..];
         let grad = &mut self.grad[..];
         let cand = &mut self.cand[..];
+        let mask = &mut self.mask[..];
         for r in border..h - border {
             // Smoothing along the column into a row buffer (auto-vectorised).
             smooth.fill(0);
@@ -401,17 +413,32 @@ impl EdgeDetector {
             let g: &[i16] = grad;
             let up = &data[(r - 1) * w..r * w];
             let down = &data[(r + 1) * w..(r + 2) * w];
-            // Candidates: row maxima of |g| above the low threshold, found branch-free
-            // (the loop vectorises) and compacted into a list of columns.
+            // Candidates: row maxima of |g| above the low threshold. A mask is computed
+            // branch-free over the row (the loop vectorises), then scanned eight columns at a
+            // time, skipping empty words, and compacted into a list of columns.
             let (c0, c1) = (border, w - border);
             let low16 = low.min(i32::from(i16::MAX)) as i16;
-            let mut n = 0usize;
-            for cc in c0..c1 {
-                let (l, a, r) = (g[cc - 1], g[cc], g[cc + 1]);
+            for (((m, &l), &a), &r) in mask[c0..c1]
+                .iter_mut()
+                .zip(&g[c0 - 1..c1 - 1])
+                .zip(&g[c0..c1])
+                .zip(&g[c0 + 1..c1 + 1])
+            {
                 let pos = (a >= low16) & (a > l) & (a >= r);
                 let neg = (a <= -low16) & (a < l) & (a <= r);
-                cand[n] = cc as u32;
-                n += usize::from(pos | neg);
+                *m = u8::from(pos | neg);
+            }
+            let mut n = 0usize;
+            for (k, chunk) in mask[c0..c1].chunks(8).enumerate() {
+                let mut word = [0u8; 8];
+                word[..chunk.len()].copy_from_slice(chunk);
+                if u64::from_le_bytes(word) == 0 {
+                    continue;
+                }
+                for (j, &m) in chunk.iter().enumerate() {
+                    cand[n] = (c0 + 8 * k + j) as u32;
+                    n += usize::from(m);
+                }
             }
             for &cc in &cand[..n] {
                 let cc = cc as usize;
@@ -461,7 +488,15 @@ impl EdgeDetector {
         let max_age = self.options.max_gap as u32 + 1;
         self.chains.clear();
         self.owner.clear();
-        self.owner.resize(2 * width, [NO_CHAIN, 0]);
+        self.owner.resize(
+            2 * width,
+            Owner {
+                id: NO_CHAIN,
+                row: 0,
+                u: 0.0,
+                slope: 0.0,
+            },
+        );
         let chains = &mut self.chains;
         let owner = &mut self.owner[..];
         for p in self.points.iter_mut() {
@@ -473,20 +508,21 @@ impl EdgeDetector {
             let lo = col.saturating_sub(LINK_WINDOW);
             let hi = (col + LINK_WINDOW).min(width - 1);
             let mut best: Option<(u32, f64)> = None;
-            for &[id, last_row] in &owner[base + lo..=base + hi] {
-                if id == NO_CHAIN || last_row == row || row - last_row > max_age {
+            for o in &owner[base + lo..=base + hi] {
+                if o.id == NO_CHAIN || o.row == row || row - o.row > max_age {
                     continue;
                 }
-                let d = (chains[id as usize].predict(row) - p.u).abs();
+                let pred = f64::from(o.u) + f64::from(o.slope) * f64::from(row - o.row);
+                let d = (pred - p.u).abs();
                 if d <= tol && best.is_none_or(|(_, bd)| d < bd) {
-                    best = Some((id, d));
+                    best = Some((o.id, d));
                 }
             }
             let id = if let Some((id, _)) = best {
                 let ch = &mut chains[id as usize];
                 let old = base + ch.last_col as usize;
-                if owner[old][0] == id {
-                    owner[old] = [NO_CHAIN, 0];
+                if owner[old].id == id {
+                    owner[old].id = NO_CHAIN;
                 }
                 ch.extend(row, p.u, col as u32, p.mag);
                 id
@@ -505,7 +541,13 @@ impl EdgeDetector {
                 });
                 id
             };
-            owner[base + col] = [id, row];
+            let ch = &chains[id as usize];
+            owner[base + col] = Owner {
+                id,
+                row,
+                u: ch.last_u as f32,
+                slope: ch.slope as f32,
+            };
             p.chain = id;
         }
     }
