@@ -14,11 +14,12 @@
 //! strategy of the crate runs unchanged on it with the prior P.
 
 use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
 
 use crate::{AssocError, ChiSquareGate, Linearization, PairingModel, Result};
 
 /// A model linearised at `x_i = x̂ ⊕ δ`, seen from the prior `x̂` (see the module docs).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Relinearized<M> {
     /// The model built at the linearisation point `x_i`.
     pub model: M,
@@ -113,7 +114,7 @@ impl Shiftable for crate::EntityModel {
 }
 
 /// The outcome of [`jcbb_relinearized`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RelinearizedJcbb {
     /// The chosen pass's result (`nodes` summed over all passes).
     pub result: crate::JcbbResult,
