@@ -55,6 +55,12 @@ fn bearing_convention_matches_the_camera_projection() {
 
 proptest! {
     #[test]
+    fn column_and_bearing_are_inverse(u in -200.0f64..840.0, f in 200.0f64..2000.0, u0 in 250.0f64..390.0) {
+        let (t, _) = bearing_from_column(u, 0.0, u0, f);
+        prop_assert!((column_from_bearing(t, u0, f) - u).abs() < 1e-9);
+    }
+
+    #[test]
     fn sigma_theta_is_the_derivative_times_sigma_u(u in 0.0f64..640.0, s in 0.01f64..2.0, f in 200.0f64..2000.0) {
         let (_, st) = bearing_from_column(u, s, 320.0, f);
         let j = numerical_jacobian(
@@ -205,4 +211,37 @@ fn bearing_sigma_is_consistent_nees() {
     println!("bearing NEES {mean:.3} over {n} edges (band ±{half:.3})");
     assert!(n > 300, "{n}");
     assert!((1.0 - half..=1.0 + half).contains(&mean), "NEES {mean}");
+}
+
+#[test]
+fn vanishing_point_of_a_tilted_camera() {
+    // Camera pitched and rolled; world z up. Two points of a vertical world line project on
+    // an image line through the vertical vanishing point.
+    let sensor = SensorConstants {
+        cx: 319.5,
+        cy: 239.5,
+        ..SensorConstants::default()
+    };
+    let cam = Camera::from_rpy(
+        sensor,
+        8.0,
+        0.0,
+        [1.75, 0.1, 0.2],
+        Vector3::new(100.0, 200.0, 3000.0),
+    )
+    .unwrap();
+    let vp = cps_vision::edges::vertical_vanishing_point(&cam, &Vector3::z()).unwrap();
+    for (x, y) in [(0.0, 0.0), (500.0, -300.0), (-400.0, 800.0)] {
+        let a = cam.project_undistorted(&Point3::new(x, y, 0.0));
+        let b = cam.project_undistorted(&Point3::new(x, y, 1500.0));
+        let (Ok(a), Ok(b)) = (a, b) else { continue };
+        // Collinearity of a, b and vp (homogeneous determinant, normalised).
+        let m = Matrix3::new(a.x, b.x, vp[0], a.y, b.y, vp[1], 1.0, 1.0, vp[2]);
+        let scale = (b - a).norm() * Vector3::new(vp[0], vp[1], vp[2]).norm();
+        assert!(
+            m.determinant().abs() / scale < 1e-9,
+            "{}",
+            m.determinant() / scale
+        );
+    }
 }

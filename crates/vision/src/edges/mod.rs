@@ -39,7 +39,7 @@
 //!
 //! **Uncertainty of the column.** For a level camera the column is the mean column `ū` of
 //! the n points, with `σ² = k s² / n + σ_floor²`: s² is the residual variance of the free
-//! line fit, `k = (Σw)² / Σw²` (2.67, 3.66, 4.71 for R = 1, 2, 3) counts the rows over which
+//! line fit, `k = (Σw)² / Σw²` (2.67, 3.66, 4.43 for R = 1, 2, 3) counts the rows over which
 //! the smoothing correlates the point errors, and `σ_floor` the part that does not average
 //! out. The Monte Carlo test checks this σ against the errors (NEES).
 //!

@@ -33,7 +33,7 @@ pub struct EdgeOptions {
     /// Radius of the binomial smoothing along the column (rows), 0..=3: 0 = none,
     /// 1 = `[1 2 1]` (Sobel), 2 = `[1 4 6 4 1]`, 3 = `[1 6 15 20 15 6 1]`. Smoothing along
     /// the edge does not blur a vertical edge and lowers the noise of the row gradient by
-    /// the factor `√(Σw²)/Σw` (0.61, 0.52, 0.46). Default 2.
+    /// the factor `√(Σw²)/Σw` (0.61, 0.52, 0.47). Default 2.
     pub smoothing_radius: usize,
     /// Low hysteresis threshold on the row gradient (grey levels / px), > 0. Pixels that are
     /// row maxima above it are linked into chains. Default 2.5.
