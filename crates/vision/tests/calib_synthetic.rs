@@ -405,3 +405,27 @@ fn real_stereo_cube_points() {
     assert!((15.0..45.0).contains(&baseline), "baseline {baseline}");
     assert!((200.0..300.0).contains(&distance), "distance {distance}");
 }
+
+/// A close, strongly tilted plane with strong distortion: Tsai's linear f, Tz are poor and
+/// his sign test picks the mirrored rotation (the basic method runs off to f ≈ 1e7 mm);
+/// the full optimisation, started from both rotation solutions, still finds the truth.
+#[test]
+fn close_tilted_plane_full_optimisation_recovers_truth() {
+    let mut s = sensor();
+    s.cx = 262.0;
+    s.cy = 212.0;
+    let truth = Camera::from_rpy(
+        s,
+        70.0,
+        -6e-4,
+        [35f64.to_radians(), 5f64.to_radians(), 88f64.to_radians()],
+        Vector3::new(-80.0, -90.0, 1500.0),
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let pts = observe(&truth, &grid(1), 0.0, &mut rng);
+    let basic = calibrate_coplanar(&sensor(), &pts).unwrap();
+    assert!(basic.camera.f > 1e4, "basic f {}", basic.camera.f);
+    let cal = calibrate_coplanar_full(&sensor(), &pts, &FullOptions::default()).unwrap();
+    assert_camera_close(&cal.camera, &truth, 1e-6, "close tilted plane");
+}

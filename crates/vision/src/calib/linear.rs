@@ -276,6 +276,23 @@ pub(crate) fn coplanar_alternative(
     })
 }
 
+/// The mirrored rotation solution of a coplanar estimate (r3, r6, r7, r8 negated) with
+/// f, Tz of the same magnitudes: the start of a second full optimisation when Tsai's sign
+/// test is unreliable (strong distortion or weak perspective make the linear f, Tz poor).
+pub(crate) fn coplanar_mirrored(est: &LinearEstimate) -> LinearEstimate {
+    let mut r = est.r;
+    r[(0, 2)] = -r[(0, 2)];
+    r[(1, 2)] = -r[(1, 2)];
+    r[(2, 0)] = -r[(2, 0)];
+    r[(2, 1)] = -r[(2, 1)];
+    LinearEstimate {
+        r,
+        f: est.f.abs(),
+        tz: est.tz.abs(),
+        ..est.clone()
+    }
+}
+
 /// Coplanar linear stages (Willson's `cc_compute_*`): the world points must have z = 0.
 pub(crate) fn coplanar(
     min_tilt: f64,

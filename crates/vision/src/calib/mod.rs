@@ -32,7 +32,8 @@
 //!    minimise the undistorted sensor-plane distance through `lmdif` with ftol = 1e-5 and
 //!    a residual (a distance, not its components) whose Jacobian vanishes at a perfect
 //!    fit; on noise-free data they stop early (f = 269.164 instead of 270 for the
-//!    coplanar set), while this implementation reaches the true parameters.
+//!    coplanar set), while this implementation reaches the true parameters. Coplanar data
+//!    are optimised from both rotation solutions of step 3 and the better fit is kept.
 //! 7. **Multi-view** ([`calibrate_planar_views`]): steps 1–5 per view (coplanar), then one
 //!    joint refinement of the shared intrinsics and every view's extrinsics.
 //!
@@ -351,6 +352,25 @@ fn basic_camera(
     Ok((camera, evaluations, termination))
 }
 
+/// A camera from a linear estimate and refined (f, Tz, κ1), `None` if invalid.
+fn camera_from_linear(
+    sensor: &SensorConstants,
+    lin: &linear::LinearEstimate,
+    x: &Vector3<f64>,
+) -> Option<Camera> {
+    let mut s = *sensor;
+    s.sx = lin.sx;
+    let rpy = rpy_from_rotation(&lin.r);
+    let camera = Camera {
+        sensor: s,
+        f: x[0],
+        kappa1: x[2],
+        r: rotation_from_rpy(rpy[0], rpy[1], rpy[2]),
+        t: Vector3::new(lin.tx, lin.ty, x[1]),
+    };
+    (camera.validate().is_ok() && camera.t.z > 0.0).then_some(camera)
+}
+
 /// Basic coplanar Tsai calibration, as Willson's `ccal`: all world points on `z_w` = 0;
 /// Cx, Cy, sx fixed at the sensor's values.
 ///
@@ -457,15 +477,50 @@ fn full_single(
         sx: options.fit_sx && !coplanar,
     };
     let views = std::slice::from_ref(points);
-    let mut start = start;
-    if full::Bundle::new(std::slice::from_ref(&start), views, free)
-        .residuals_now()
-        .is_none()
-    {
-        // the basic κ1 folds some points (strong distortion): start undistorted
-        start.kappa1 = 0.0;
+    let mut starts = vec![start];
+    if coplanar {
+        // Tsai's sign test between the two rotation solutions relies on the linear f, Tz,
+        // which distortion and weak perspective can spoil: optimise from both, keep the best
+        let lin = linear::coplanar(linear::MIN_TILT, sensor, &points.world, &points.image)?;
+        let mirrored = linear::coplanar_mirrored(&lin);
+        let (x, _, _, _) = basic::refine_f_tz_kappa(&mirrored, &points.world, &options.basic);
+        if let Some(cam) = camera_from_linear(sensor, &mirrored, &x) {
+            starts.push(cam);
+        }
     }
-    let refined = full::refine(&[start], views, free, options, "full optimisation")?;
+    let mut best: Option<(f64, full::Refined)> = None;
+    let mut first_err = None;
+    for mut start in starts {
+        if full::Bundle::new(std::slice::from_ref(&start), views, free)
+            .residuals_now()
+            .is_none()
+        {
+            // the basic κ1 folds some points (strong distortion): start undistorted
+            start.kappa1 = 0.0;
+        }
+        match full::refine(&[start], views, free, options, "full optimisation") {
+            Ok(r) => {
+                let sse = full::Bundle::new(&r.cameras, views, free)
+                    .residuals_now()
+                    .map_or(f64::INFINITY, |v| v.norm_squared());
+                if best.as_ref().is_none_or(|(b, _)| sse < *b) {
+                    best = Some((sse, r));
+                }
+            }
+            Err(e) => {
+                first_err.get_or_insert(e);
+            }
+        }
+    }
+    let refined = match (best, first_err) {
+        (Some((_, r)), _) => r,
+        (None, Some(e)) => return Err(e),
+        (None, None) => {
+            return Err(VisionError::DegenerateCalibration {
+                reason: "full optimisation: no usable start".into(),
+            });
+        }
+    };
     let camera = refined.cameras[0].clone();
     let report = error_report(&camera, points)?;
     let uncertainty = refined
