@@ -10,7 +10,7 @@ use cps_dataset::Dataset;
 use crate::experiments::laser_ekf::{self, LaserEkfOptions};
 use crate::experiments::monocular_eif::{self, MonocularEifOptions};
 use crate::experiments::{Association, ExperimentError};
-use crate::report::{LaserReport, MonocularReport, Report, write_report};
+use crate::report::{ComparisonRow, LaserReport, MonocularReport, Report, write_report};
 
 /// `cps`: multisensor mobile-robot localization and map building (the CPS experiment).
 #[derive(Debug, Parser)]
@@ -232,6 +232,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                 steps: ds.steps(),
                 monocular: Some(m),
                 laser: None,
+                comparison: Vec::new(),
             };
             finish(&a.out, &ds, &report)
         }
@@ -249,6 +250,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                 steps: ds.steps(),
                 monocular: None,
                 laser: Some(l),
+                comparison: Vec::new(),
             };
             finish(&a.out, &ds, &report)
         }
@@ -329,12 +331,38 @@ fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
     } else {
         None
     };
+    // The other association strategies, for the comparison table.
+    let mut comparison = Vec::new();
+    if let Some(m) = &monocular {
+        comparison.extend(ComparisonRow::monocular(m));
+        for s in [Association::UniqueCandidate, Association::NearestNeighbour] {
+            let opts = MonocularEifOptions {
+                association: s,
+                ..MonocularEifOptions::default()
+            };
+            // A strategy that fails on this data is reported as missing, not fatal.
+            if let Ok(r) = monocular_eif::run(&ds, &dir, &opts) {
+                comparison.extend(ComparisonRow::monocular(&MonocularReport::new(r, 0.0)));
+            }
+        }
+    }
+    if let Some(l) = &laser {
+        comparison.extend(ComparisonRow::laser(l));
+        let opts = LaserEkfOptions {
+            association: Association::NearestNeighbour,
+            ..LaserEkfOptions::default()
+        };
+        if let Ok(r) = laser_ekf::run(&ds, &opts) {
+            comparison.extend(ComparisonRow::laser(&LaserReport::new(r, &ds, 0.0)));
+        }
+    }
     let report = Report {
         version: env!("CARGO_PKG_VERSION").into(),
         dataset: ds.manifest.name.clone(),
         steps: ds.steps(),
         monocular,
         laser,
+        comparison,
     };
     finish(&a.out, &ds, &report)
 }

@@ -61,6 +61,60 @@ pub struct LaserReport {
     pub seconds: f64,
 }
 
+/// One row of the comparison of association strategies.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ComparisonRow {
+    /// `monocular EIF` or `laser EKF`.
+    pub experiment: String,
+    /// The strategy.
+    pub association: String,
+    /// RMS position error (m).
+    pub rms_position: f64,
+    /// RMS heading error (rad).
+    pub rms_heading: f64,
+    /// Share of steps inside 2σ (x, y, φ).
+    pub inside_2sigma: [f64; 3],
+    /// Mean NEES.
+    pub mean_nees: f64,
+    /// Pairings fused.
+    pub pairings: usize,
+    /// Pairings judged wrong against the ground truth (monocular: residual > 3σ at the true
+    /// location); `None` where not scored.
+    pub suspect: Option<usize>,
+}
+
+impl ComparisonRow {
+    /// The row of a monocular run.
+    pub fn monocular(m: &MonocularReport) -> Option<Self> {
+        let e = m.evaluation.as_ref()?;
+        Some(Self {
+            experiment: "monocular EIF".into(),
+            association: m.result.association.to_string(),
+            rms_position: e.estimate.rms_position,
+            rms_heading: e.estimate.rms_heading,
+            inside_2sigma: e.inside_2sigma,
+            mean_nees: e.mean_nees,
+            pairings: m.pairings,
+            suspect: Some(m.suspect_pairings),
+        })
+    }
+
+    /// The row of a laser run.
+    pub fn laser(l: &LaserReport) -> Option<Self> {
+        let e = l.evaluation.as_ref()?;
+        Some(Self {
+            experiment: "laser EKF".into(),
+            association: l.result.association.to_string(),
+            rms_position: e.estimate.rms_position,
+            rms_heading: e.estimate.rms_heading,
+            inside_2sigma: e.inside_2sigma,
+            mean_nees: e.mean_nees,
+            pairings: l.result.steps.iter().map(|s| s.paired).sum(),
+            suspect: None,
+        })
+    }
+}
+
 /// A whole report.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Report {
@@ -74,6 +128,9 @@ pub struct Report {
     pub monocular: Option<MonocularReport>,
     /// The laser EKF experiment.
     pub laser: Option<LaserReport>,
+    /// The experiments rerun with the other association strategies (run-all).
+    #[serde(default)]
+    pub comparison: Vec<ComparisonRow>,
 }
 
 impl MonocularReport {
@@ -225,6 +282,25 @@ pub fn write_report(out: &Path, ds: &Dataset, report: &Report) -> Result<(), Out
         eval_rows(&mut md, &format!("laser EKF ({})", l.result.association), e);
     }
     md.push('\n');
+    if !report.comparison.is_empty() {
+        md.push_str("Association strategies compared on the same data:\n\n| experiment | association | RMS position (m) | RMS heading (°) | inside 2σ x / y / φ | mean NEES | pairings | wrong pairings (> 3σ at the truth) |\n|---|---|---|---|---|---|---|---|\n");
+        for r in &report.comparison {
+            md.push_str(&format!(
+                "| {} | {} | {:.3} | {:.2} | {} / {} / {} | {:.2} | {} | {} |\n",
+                r.experiment,
+                r.association,
+                r.rms_position,
+                r.rms_heading.to_degrees(),
+                pct(r.inside_2sigma[0]),
+                pct(r.inside_2sigma[1]),
+                pct(r.inside_2sigma[2]),
+                r.mean_nees,
+                r.pairings,
+                r.suspect.map_or("–".into(), |v| v.to_string())
+            ));
+        }
+        md.push('\n');
+    }
 
     // Fig. 3: the map with the odometric and true trajectories.
     let any = report
@@ -270,12 +346,20 @@ pub fn write_report(out: &Path, ds: &Dataset, report: &Report) -> Result<(), Out
             "## Monocular EIF\n\nCamera `{}`, association {}: {} pairings fused, {} suspect (residual > 3σ at the true location), {:.2} s.\n\n",
             m.result.camera, m.result.association, m.pairings, m.suspect_pairings, m.seconds
         ));
-        // Fig. 6: observed edges before and after fusion at the step with most pairings.
+        // Fig. 6: observed edges before and after fusion.
+        // The step whose fusion moved the estimate most (the most visible correction).
+        let moved = |s: &crate::experiments::monocular_eif::MonocularStep| {
+            if s.paired == 0 {
+                0.0
+            } else {
+                s.predicted.distance(&s.estimate)
+            }
+        };
         if let Some(s) = m
             .result
             .steps
             .iter()
-            .max_by_key(|s| (s.paired, std::cmp::Reverse(s.step)))
+            .max_by(|a, b| moved(a).total_cmp(&moved(b)))
         {
             let ray_layer = |x_wr: Location, color: Rgb, label: &str| {
                 let segs = s

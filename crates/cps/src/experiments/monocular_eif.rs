@@ -24,7 +24,7 @@ use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
 use cps_spmodel::{Location, UncertainLocation};
 use cps_vision::camera::Camera;
 use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Vector2};
 use serde::{Deserialize, Serialize};
 
 use super::{Association, ExperimentError, initial_location, odometry_increment};
@@ -33,7 +33,9 @@ use crate::eval::{StepEstimate, robot_covariance_world};
 /// Options of the monocular experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MonocularEifOptions {
-    /// Association strategy (the paper's unique candidate by default).
+    /// Association strategy. Default JCBB: on the CPS-like dataset the paper's unique-candidate
+    /// rounds stall once the prediction is uncertain enough for every ray to have two
+    /// candidates (see docs/experiments.md); `run-all` reports both.
     pub association: Association,
     /// Significance level α of the χ² gate.
     pub alpha: f64,
@@ -47,6 +49,12 @@ pub struct MonocularEifOptions {
     pub min_edge_length: f64,
     /// Map points farther than this from the robot (m) are not considered.
     pub max_range: f64,
+    /// Use the a priori map's walls to keep only the map points visible from the predicted
+    /// camera location (not occluded, inside the field of view widened by
+    /// `fov_margin`). Without walls in the map, every point in range is a candidate.
+    pub visibility: bool,
+    /// Margin (rad) added to each side of the camera's horizontal field of view.
+    pub fov_margin: f64,
     /// Edge extraction options.
     pub edges: EdgeOptions,
     /// Iterated EIF options.
@@ -56,14 +64,19 @@ pub struct MonocularEifOptions {
 impl Default for MonocularEifOptions {
     fn default() -> Self {
         Self {
-            association: Association::UniqueCandidate,
+            association: Association::Jcbb,
             alpha: 0.01,
             camera: None,
             bearing_sigma_floor: 0.05f64.to_radians(),
             min_edge_length: 40.0,
             max_range: 15.0,
+            visibility: true,
+            fov_margin: 5f64.to_radians(),
             edges: EdgeOptions::default(),
-            iterated: IteratedOptions::default(),
+            iterated: IteratedOptions {
+                max_iterations: 20,
+                tolerance: 1e-7,
+            },
         }
     }
 }
@@ -95,6 +108,12 @@ pub struct MonocularStep {
     pub paired: usize,
     /// Fusion rounds.
     pub rounds: usize,
+    /// Map points considered (in range and, with visibility, visible).
+    pub candidates: usize,
+    /// Individually compatible (ray, point) pairs before the first fusion.
+    pub compatible: usize,
+    /// Rays with more than one compatible point before the first fusion.
+    pub ambiguous: usize,
     /// Pairings whose residual at the true location exceeds 3σ (likely wrong).
     pub suspect: usize,
     /// The predicted location before fusion.
@@ -243,6 +262,14 @@ pub fn run_with_progress(
             what: "the a priori map has no vertical edges".into(),
         });
     }
+    let walls: Vec<(Vector2<f64>, Vector2<f64>)> = ds
+        .map
+        .walls
+        .iter()
+        .map(|w| (Vector2::from(w.start), Vector2::from(w.end)))
+        .collect();
+    let f_px = camera.focal_length_pixels().x;
+    let half_fov = (0.5 * f64::from(sensor.width) / f_px).atan();
     let (x0, c0) = initial_location(ds);
     let mut eif = RobotEif::new(x0, c0).map_err(|e| step_err(0)(&e))?;
     let mut estimates = Vec::with_capacity(ds.trajectory.len());
@@ -281,13 +308,24 @@ pub fn run_with_progress(
                 residual_at_truth: None,
             })
             .collect();
-        // Candidate map points: within range of the predicted location.
+        // Candidate map points: in range, in the field of view and not occluded by a wall,
+        // seen from the predicted camera location.
+        let x_wc = predicted.compose(&x_rc);
         let near: Vec<usize> = map_points
             .iter()
             .enumerate()
             .filter(|(_, (_, p))| {
-                let d = predicted.inverse_transform_point(&p.loc.translation());
-                d.norm() <= opts.max_range
+                let q = p.loc.translation();
+                let d = x_wc.inverse_transform_point(&q);
+                if d.norm() > opts.max_range {
+                    return false;
+                }
+                if !opts.visibility {
+                    return true;
+                }
+                d.x > 0.0
+                    && d.y.atan2(d.x).abs() <= half_fov + opts.fov_margin
+                    && !occluded(&walls, &x_wc.translation(), &q)
             })
             .map(|(j, _)| j)
             .collect();
@@ -297,6 +335,8 @@ pub fn run_with_progress(
             .collect();
         let mut rounds = 0;
         let mut paired = 0;
+        let mut compatible = 0;
+        let mut ambiguous = 0;
         if !rays.is_empty() && !features.is_empty() {
             let fuse =
                 |eif: &mut RobotEif, pairs: &[(usize, usize)]| -> Result<(), ExperimentError> {
@@ -328,6 +368,10 @@ pub fn run_with_progress(
                             &uc.remaining_observations(),
                         )
                         .map_err(|e| err(&e))?;
+                        if rounds == 0 {
+                            compatible = compat.candidates.iter().map(Vec::len).sum();
+                            ambiguous = compat.candidates.iter().filter(|c| c.len() > 1).count();
+                        }
                         let round = uc.round(&compat, &p, &gate).map_err(|e| err(&e))?;
                         if round.pairs.is_empty() {
                             break;
@@ -394,6 +438,9 @@ pub fn run_with_progress(
             edges: n_edges,
             paired,
             rounds,
+            candidates: near.len(),
+            compatible,
+            ambiguous,
             suspect,
             predicted,
             estimate: x,
@@ -408,6 +455,30 @@ pub fn run_with_progress(
         camera: sensor.name.clone(),
         association: opts.association,
     })
+}
+
+/// True if the sight line from `c` to `q` crosses a wall, ignoring the last 5 cm before `q`
+/// (the walls that meet at a corner end at the corner itself).
+fn occluded(walls: &[(Vector2<f64>, Vector2<f64>)], c: &Vector2<f64>, q: &Vector2<f64>) -> bool {
+    let d = q - c;
+    let len = d.norm();
+    if len <= 0.05 {
+        return false;
+    }
+    let end = c + d * ((len - 0.05) / len);
+    walls.iter().any(|(a, b)| segments_cross(c, &end, a, b))
+}
+
+/// Proper intersection of segments pq and ab.
+fn segments_cross(p: &Vector2<f64>, q: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>) -> bool {
+    let cross = |o: &Vector2<f64>, u: &Vector2<f64>, v: &Vector2<f64>| {
+        (u.x - o.x) * (v.y - o.y) - (u.y - o.y) * (v.x - o.x)
+    };
+    let d1 = cross(a, b, p);
+    let d2 = cross(a, b, q);
+    let d3 = cross(p, q, a);
+    let d4 = cross(p, q, b);
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
 }
 
 fn to_dyn(m: &nalgebra::Matrix3<f64>) -> DMatrix<f64> {
