@@ -48,40 +48,17 @@ struct EdgePoint {
 /// with what linking needs inline (no chain access for rejected candidates).
 #[derive(Debug, Clone, Copy)]
 struct Owner {
+    /// Chain id (`NO_CHAIN` for none).
     id: u32,
+    /// Row of the chain's last point.
     row: u32,
+    /// Column of the chain's last point.
     u: f32,
-    slope: f32,
-}
-
-/// A chain under construction.
-#[derive(Debug, Clone, Copy)]
-struct Chain {
-    first_row: u32,
-    last_row: u32,
-    first_u: f64,
-    last_u: f64,
-    /// Column of the last point, rounded.
-    last_col: u32,
     /// Slope du/dv from the first to the last point (0 until `SLOPE_MIN_ROWS` rows).
-    slope: f64,
-    positive: bool,
-    count: u32,
-    max_mag: u16,
-}
-
-impl Chain {
-    fn extend(&mut self, row: u32, u: f64, col: u32, mag: u16) {
-        self.last_row = row;
-        self.last_u = u;
-        self.last_col = col;
-        self.count += 1;
-        self.max_mag = self.max_mag.max(mag);
-        let span = row - self.first_row;
-        if span >= SLOPE_MIN_ROWS {
-            self.slope = (u - self.first_u) / f64::from(span);
-        }
-    }
+    slope: f32,
+    /// Row and column of the chain's first point.
+    first_row: u32,
+    first_u: f32,
 }
 
 /// Sufficient statistics of a line fit `u = a + b (v − v̄)` in undistorted coordinates,
@@ -244,7 +221,8 @@ pub struct EdgeDetector {
     smooth: Vec<u16>,
     grad: Vec<i16>,
     points: Vec<EdgePoint>,
-    chains: Vec<Chain>,
+    /// Polarity of each chain, by id.
+    chain_positive: Vec<bool>,
     owner: Vec<Owner>,
     cursor: Vec<u32>,
     cand: Vec<u32>,
@@ -270,7 +248,7 @@ impl EdgeDetector {
             smooth: Vec::new(),
             grad: Vec::new(),
             points: Vec::new(),
-            chains: Vec::new(),
+            chain_positive: Vec::new(),
             owner: Vec::new(),
             cursor: Vec::new(),
             cand: Vec::new(),
@@ -484,20 +462,20 @@ impl EdgeDetector {
     /// `link_tolerance`.
     #[inline(never)]
     fn link(&mut self, width: usize) {
-        let tol = self.options.link_tolerance;
+        let tol = self.options.link_tolerance as f32;
         let max_age = self.options.max_gap as u32 + 1;
-        self.chains.clear();
+        self.chain_positive.clear();
         self.owner.clear();
-        self.owner.resize(
-            2 * width,
-            Owner {
-                id: NO_CHAIN,
-                row: 0,
-                u: 0.0,
-                slope: 0.0,
-            },
-        );
-        let chains = &mut self.chains;
+        let empty = Owner {
+            id: NO_CHAIN,
+            row: 0,
+            u: 0.0,
+            slope: 0.0,
+            first_row: 0,
+            first_u: 0.0,
+        };
+        self.owner.resize(2 * width, empty);
+        let chain_positive = &mut self.chain_positive;
         let owner = &mut self.owner[..];
         for p in self.points.iter_mut() {
             let row = p.v;
@@ -507,48 +485,42 @@ impl EdgeDetector {
             let col = ((p.u + 0.5) as usize).min(width - 1);
             let lo = col.saturating_sub(LINK_WINDOW);
             let hi = (col + LINK_WINDOW).min(width - 1);
-            let mut best: Option<(u32, f64)> = None;
-            for o in &owner[base + lo..=base + hi] {
+            let mut best: Option<(usize, f32)> = None;
+            let pu = p.u as f32;
+            for (k, o) in owner[base + lo..=base + hi].iter().enumerate() {
                 if o.id == NO_CHAIN || o.row == row || row - o.row > max_age {
                     continue;
                 }
-                let pred = f64::from(o.u) + f64::from(o.slope) * f64::from(row - o.row);
-                let d = (pred - p.u).abs();
+                let d = (o.u + o.slope * (row - o.row) as f32 - pu).abs();
                 if d <= tol && best.is_none_or(|(_, bd)| d < bd) {
-                    best = Some((o.id, d));
+                    best = Some((base + lo + k, d));
                 }
             }
-            let id = if let Some((id, _)) = best {
-                let ch = &mut chains[id as usize];
-                let old = base + ch.last_col as usize;
-                if owner[old].id == id {
-                    owner[old].id = NO_CHAIN;
+            let entry = if let Some((slot, _)) = best {
+                // Move the chain's entry to the new column and update it.
+                let mut o = owner[slot];
+                owner[slot] = empty;
+                let span = row - o.first_row;
+                o.row = row;
+                o.u = pu;
+                if span >= SLOPE_MIN_ROWS {
+                    o.slope = (pu - o.first_u) / span as f32;
                 }
-                ch.extend(row, p.u, col as u32, p.mag);
-                id
+                o
             } else {
-                let id = chains.len() as u32;
-                chains.push(Chain {
-                    first_row: row,
-                    last_row: row,
-                    first_u: p.u,
-                    last_u: p.u,
-                    last_col: col as u32,
+                let id = chain_positive.len() as u32;
+                chain_positive.push(positive);
+                Owner {
+                    id,
+                    row,
+                    u: pu,
                     slope: 0.0,
-                    positive,
-                    count: 1,
-                    max_mag: p.mag,
-                });
-                id
+                    first_row: row,
+                    first_u: pu,
+                }
             };
-            let ch = &chains[id as usize];
-            owner[base + col] = Owner {
-                id,
-                row,
-                u: ch.last_u as f32,
-                slope: ch.slope as f32,
-            };
-            p.chain = id;
+            owner[base + col] = entry;
+            p.chain = entry.id;
         }
     }
 
@@ -560,7 +532,7 @@ impl EdgeDetector {
         let min_pts = self.options.min_chain_points;
         let split_tol = self.options.split_tolerance;
         // Counting sort of the points by chain (each chain's points stay in row order).
-        let nc = self.chains.len();
+        let nc = self.chain_positive.len();
         self.offsets.clear();
         self.offsets.resize(nc + 1, 0);
         for p in &self.points {
@@ -583,11 +555,11 @@ impl EdgeDetector {
         }
         self.pieces.clear();
         for c in 0..nc {
-            let ch = self.chains[c];
-            if (ch.count as usize) < min_pts {
+            let (s, e) = (self.offsets[c] as usize, self.offsets[c + 1] as usize);
+            if e - s < min_pts {
                 continue;
             }
-            let (s, e) = (self.offsets[c] as usize, self.offsets[c + 1] as usize);
+            let positive = self.chain_positive[c];
             self.undist.clear();
             for &pi in &self.order[s..e] {
                 let p = &self.points[pi as usize];
@@ -625,7 +597,7 @@ impl EdgeDetector {
                     self.stack.push((a, worst.0));
                     continue;
                 }
-                let mut st = Stats::empty(ch.positive);
+                let mut st = Stats::empty(positive);
                 for k in a..b {
                     let q = self.undist[k];
                     st.add_point(q[0], q[1], &self.points[self.order[s + k] as usize]);
