@@ -1,15 +1,253 @@
-//! `cps import` (being written).
+//! `cps import carmen|mrclam`: real public logs → the dataset format (`cps-dataset`).
+//!
+//! * `carmen`: a CARMEN log (plain or gzip; raw or corrected) through
+//!   [`cps_dataset::import_carmen`]; the reference (true) locations come from a join table
+//!   (`--reference`, e.g. `csail-reference-poses.txt`), a corrected log of the same run
+//!   (`--corrected`), the log's own poses (`--log-is-corrected`), or nowhere.
+//! * `mrclam`: one robot of a UTIAS MRCLAM dataset directory through
+//!   [`cps_dataset::import_mrclam`].
+//!
+//! The dataset is written into `--out` only after the whole import succeeded, with the
+//! importer's counts in `OUT/import.json` (documented in `docs/outputs.md`).
 
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use cps_dataset::{CarmenImportOptions, CarmenReference, Dataset, MrclamOptions};
+use serde::Serialize;
+
+use super::{check_dir, check_file, input_from, table};
 use crate::cli::CliError;
 
 /// Options of `cps import`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The log format.
+    #[command(subcommand)]
+    pub source: ImportSource,
+}
+
+/// The importers.
+#[derive(Debug, clap::Subcommand)]
+pub enum ImportSource {
+    /// Import a CARMEN log (FLASER / ROBOTLASER1 scans with odometry).
+    #[command(
+        after_help = "Writes the dataset (manifest.json, trajectory.csv, laser.jsonl, \
+                            map.json) and OUT/import.json with the importer's counts."
+    )]
+    Carmen(CarmenArgs),
+    /// Import one robot of a UTIAS MRCLAM dataset (odometry, range–bearing, Vicon truth).
+    #[command(
+        after_help = "Writes the dataset (manifest.json, trajectory.csv, landmarks.csv, \
+                            map.json) and OUT/import.json with the importer's counts."
+    )]
+    Mrclam(MrclamArgs),
+}
+
+/// Options of `cps import carmen`.
+#[derive(Debug, clap::Args)]
+pub struct CarmenArgs {
+    /// The CARMEN log (plain or .gz), raw or corrected.
+    #[arg(long, value_name = "FILE")]
+    pub log: PathBuf,
+    /// Join table `raw_scan_index logger_t ipc_t x y θ` giving reference poses of some scans
+    /// (e.g. csail-reference-poses.txt).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["corrected", "log_is_corrected"])]
+    pub reference: Option<PathBuf>,
+    /// A corrected log of the same run: its scans lend their poses to the matching raw scans.
+    #[arg(long, value_name = "FILE", conflicts_with = "log_is_corrected")]
+    pub corrected: Option<PathBuf>,
+    /// The log itself is corrected: its poses are the reference.
+    #[arg(long)]
+    pub log_is_corrected: bool,
+    /// Dataset name (default: the log's file name up to its first dot).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Keep only the scans that have a reference pose.
+    #[arg(long)]
+    pub only_reference: bool,
+    /// Import at most N scans.
+    #[arg(long, value_name = "N")]
+    pub max_scans: Option<usize>,
+    /// Output dataset directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// Options of `cps import mrclam`.
+#[derive(Debug, clap::Args)]
+pub struct MrclamArgs {
+    /// The MRCLAM dataset directory (`Robot<n>_Odometry.dat`, `Robot<n>_Measurement.dat`,
+    /// `Robot<n>_Groundtruth.dat`, `Landmark_Groundtruth.dat`, `Barcodes.dat`).
+    #[arg(long, value_name = "DIR")]
+    pub dir: PathBuf,
+    /// Robot number (1–5).
+    #[arg(long, value_name = "N", default_value_t = 3)]
+    pub robot: u32,
+    /// Start of the imported window, seconds after the first ground-truth sample.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    pub start: f64,
+    /// Length of the window (s); default: to the end of the data.
+    #[arg(long, value_name = "D")]
+    pub duration: Option<f64>,
+    /// Output dataset directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+/// `OUT/import.json`.
+#[derive(Debug, Serialize)]
+struct ImportOut<S: Serialize> {
+    format: &'static str,
+    importer: &'static str,
+    input: String,
+    reference: Option<String>,
+    steps: usize,
+    steps_with_truth: usize,
+    stats: S,
+}
+
+fn write_dataset<S: Serialize>(
+    ds: &Dataset,
+    out: &Path,
+    record: &ImportOut<S>,
+) -> Result<(), CliError> {
+    ds.write(out)
+        .map_err(|e| CliError::Failure(crate::cli::one_line(&e)))?;
+    crate::io::write_json(&out.join("import.json"), record)?;
+    Ok(())
+}
+
+fn carmen(a: &CarmenArgs) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    check_file(&a.log)?;
+    let reference = if let Some(p) = &a.reference {
+        check_file(p)?;
+        CarmenReference::JoinTable(p.clone())
+    } else if let Some(p) = &a.corrected {
+        check_file(p)?;
+        CarmenReference::CorrectedLog(p.clone())
+    } else if a.log_is_corrected {
+        CarmenReference::LogPoses
+    } else {
+        CarmenReference::None
+    };
+    let options = CarmenImportOptions {
+        name: a.name.clone().unwrap_or_default(),
+        only_reference_steps: a.only_reference,
+        max_scans: a.max_scans,
+        ..CarmenImportOptions::default()
+    };
+    let (ds, stats) = cps_dataset::import_carmen(&a.log, &reference, &options)
+        .map_err(|e| input_from(&a.log, &e))?;
+    let with_truth = ds.trajectory.iter().filter(|s| s.truth.is_some()).count();
+    let record = ImportOut {
+        format: "cps-import/1",
+        importer: "carmen",
+        input: a.log.display().to_string(),
+        reference: a
+            .reference
+            .as_ref()
+            .or(a.corrected.as_ref())
+            .map(|p| p.display().to_string()),
+        steps: ds.steps(),
+        steps_with_truth: with_truth,
+        stats: stats.clone(),
+    };
+    write_dataset(&ds, &a.out, &record)?;
+    let rows = vec![
+        vec!["scans in log".into(), stats.scans_in_log.to_string()],
+        vec!["steps written".into(), stats.steps.to_string()],
+        vec![
+            "with reference".into(),
+            stats.steps_with_reference.to_string(),
+        ],
+        vec![
+            "unmatched references".into(),
+            stats.unmatched_references.to_string(),
+        ],
+        vec![
+            "RAWLASER skipped".into(),
+            stats.raw_laser_skipped.to_string(),
+        ],
+        vec![
+            "other laser skipped".into(),
+            (stats.other_laser_skipped + stats.inconsistent_scans_skipped).to_string(),
+        ],
+        vec!["times held".into(), stats.times_held.to_string()],
+    ];
+    print!("{}", table(&["import carmen", "count"], &rows));
+    println!(
+        "wrote dataset {} in {:.2} s",
+        a.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn mrclam(a: &MrclamArgs) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    check_dir(&a.dir)?;
+    let options = MrclamOptions {
+        robot: a.robot,
+        start: a.start,
+        duration: a.duration,
+        ..MrclamOptions::default()
+    };
+    let (ds, stats) =
+        cps_dataset::import_mrclam(&a.dir, &options).map_err(|e| input_from(&a.dir, &e))?;
+    let with_truth = ds.trajectory.iter().filter(|s| s.truth.is_some()).count();
+    let record = ImportOut {
+        format: "cps-import/1",
+        importer: "mrclam",
+        input: a.dir.display().to_string(),
+        reference: None,
+        steps: ds.steps(),
+        steps_with_truth: with_truth,
+        stats: stats.clone(),
+    };
+    write_dataset(&ds, &a.out, &record)?;
+    let rows = vec![
+        vec!["steps".into(), ds.steps().to_string()],
+        vec!["steps with truth".into(), with_truth.to_string()],
+        vec![
+            "landmarks in map".into(),
+            ds.map.vertical_edges.len().to_string(),
+        ],
+        vec![
+            "measurements kept".into(),
+            stats.landmark_measurements.to_string(),
+        ],
+        vec![
+            "robot sightings dropped".into(),
+            stats.robot_measurements.to_string(),
+        ],
+        vec![
+            "unknown barcodes".into(),
+            stats.unknown_barcodes.to_string(),
+        ],
+        vec![
+            "out-of-order rows".into(),
+            stats.out_of_order_rows.to_string(),
+        ],
+    ];
+    print!("{}", table(&["import mrclam", "count"], &rows));
+    println!(
+        "wrote dataset {} in {:.2} s",
+        a.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
 
 /// Runs `cps import`.
 ///
 /// # Errors
-/// [`CliError`] (exit status 2 for bad input).
-pub fn run(_args: &Args) -> Result<(), CliError> {
-    Err(CliError::Failure("cps import: not available yet".into()))
+/// [`CliError::Input`] (exit status 2) for missing or malformed input files;
+/// [`CliError::Failure`] when the dataset cannot be written.
+pub fn run(args: &Args) -> Result<(), CliError> {
+    match &args.source {
+        ImportSource::Carmen(a) => carmen(a),
+        ImportSource::Mrclam(a) => mrclam(a),
+    }
 }
