@@ -168,3 +168,37 @@ fn facades_outdoor_image() {
     assert!(edges.len() >= 15);
     check_golden("edges_facades.json", &edges);
 }
+
+#[test]
+fn edges_and_options_round_trip_through_serde() {
+    let img = load("deeplsd_example_facades.jpg");
+    let opts = EdgeOptions {
+        vertical: VerticalReference::VanishingPoint([1.0, 2.0, 0.5]),
+        ..EdgeOptions::default()
+    };
+    let back: EdgeOptions = serde_json::from_str(&serde_json::to_string(&opts).unwrap()).unwrap();
+    assert_eq!(back, opts);
+    let edges = EdgeDetector::new(EdgeOptions::default())
+        .unwrap()
+        .detect(&img, None)
+        .unwrap();
+    let text = serde_json::to_string(&edges).unwrap();
+    let back: Vec<VerticalEdge> = serde_json::from_str(&text).unwrap();
+    // serde_json's default float parsing may differ from the original in the last ulp.
+    assert_eq!(back.len(), edges.len());
+    for (a, b) in back.iter().zip(&edges) {
+        assert_eq!(a.polarity, b.polarity);
+        assert_eq!(a.points, b.points);
+        for (x, y) in [
+            (a.column, b.column),
+            (a.sigma_column, b.sigma_column),
+            (a.line_slope, b.line_slope),
+            (a.contrast, b.contrast),
+            (a.rms_residual, b.rms_residual),
+            (a.top[1], b.top[1]),
+            (a.bottom[1], b.bottom[1]),
+        ] {
+            assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0), "{x} vs {y}");
+        }
+    }
+}
