@@ -1,5 +1,7 @@
 //! End-to-end tests of the whole pipeline (one integration binary).
 
+mod e2e;
+
 #[test]
 fn crates_link() {
     let x = cps::spmodel::Location::new(1.0, 2.0, 0.5);

@@ -44,7 +44,9 @@ pub struct MonocularReport {
     pub pairings: usize,
     /// Pairings whose residual at the true location exceeds 3σ.
     pub suspect_pairings: usize,
-    /// Wall-clock time of the experiment (s).
+    /// Wall-clock time of the experiment (s). Not written to `report.json`, which must be
+    /// byte-identical for the same inputs whatever the machine or thread count.
+    #[serde(skip)]
     pub seconds: f64,
 }
 
@@ -57,7 +59,9 @@ pub struct LaserReport {
     pub evaluation: Option<TrajectoryEvaluation>,
     /// The built map against the true walls (None if the dataset has no walls).
     pub map: Option<MapSummary>,
-    /// Wall-clock time of the experiment (s).
+    /// Wall-clock time of the experiment (s). Not written to `report.json`, which must be
+    /// byte-identical for the same inputs whatever the machine or thread count.
+    #[serde(skip)]
     pub seconds: f64,
 }
 

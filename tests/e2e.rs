@@ -1,0 +1,168 @@
+//! The paper's two experiments end to end on the default CPS-like dataset, with the accuracy
+//! goals of the project asserted (README "Results"), and the `run-all` program's outputs.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use cps::eval::{TrajectoryEvaluation, evaluate};
+use cps::experiments::laser_ekf::{self, LaserEkfOptions, map_errors};
+use cps::experiments::monocular_eif::{self, MonocularEifOptions};
+use cps_dataset::Dataset;
+
+/// The default dataset (built-in lab scenario, seed 1), generated once per test binary.
+fn dataset() -> &'static (PathBuf, Dataset) {
+    static DS: OnceLock<(PathBuf, Dataset)> = OnceLock::new();
+    DS.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("cps-e2e-{}", std::process::id()));
+        let scenario = cps_sim::Scenario::cps_lab().expect("built-in scenario");
+        let exp = cps_sim::simulate(&scenario, 1).expect("simulation");
+        cps_sim::write_dataset(&exp, &dir).expect("dataset written");
+        let ds = Dataset::load(&dir).expect("dataset reads back");
+        (dir, ds)
+    })
+}
+
+fn assert_goals(name: &str, e: &TrajectoryEvaluation, rms_pos: f64, rms_hdg_deg: f64) {
+    println!(
+        "{name}: RMS {:.4} m {:.3}°, final {:.4} m, inside 2σ {:?}, NEES {:.2}; odometry RMS {:.3} m",
+        e.estimate.rms_position,
+        e.estimate.rms_heading.to_degrees(),
+        e.estimate.final_position,
+        e.inside_2sigma,
+        e.mean_nees,
+        e.odometry.rms_position
+    );
+    assert!(
+        e.estimate.rms_position <= rms_pos,
+        "{name}: RMS position {}",
+        e.estimate.rms_position
+    );
+    assert!(
+        e.estimate.rms_heading.to_degrees() <= rms_hdg_deg,
+        "{name}: RMS heading {}°",
+        e.estimate.rms_heading.to_degrees()
+    );
+    for (k, c) in ["x", "y", "φ"].iter().enumerate() {
+        assert!(
+            e.inside_2sigma[k] >= 0.90,
+            "{name}: only {:.1} % of steps inside 2σ in {c}",
+            100.0 * e.inside_2sigma[k]
+        );
+    }
+    // Odometry alone is far worse: that is the point of the paper's Fig. 3.
+    assert!(
+        e.odometry.rms_position > 10.0 * e.estimate.rms_position,
+        "{name}: odometry not far worse"
+    );
+    assert!(
+        e.odometry.rms_position > 0.3,
+        "odometry drift too small to show anything"
+    );
+}
+
+#[test]
+fn monocular_eif_meets_the_accuracy_goals() {
+    let (dir, ds) = dataset();
+    let r = monocular_eif::run(ds, dir, &MonocularEifOptions::default()).unwrap();
+    let e = evaluate(&r.estimates).unwrap();
+    assert_goals("monocular EIF", &e, 0.05, 0.5);
+    let paired: usize = r.steps.iter().map(|s| s.paired).sum();
+    let suspect: usize = r.steps.iter().map(|s| s.suspect).sum();
+    assert!(paired >= 3 * ds.steps(), "few pairings: {paired}");
+    assert!(
+        (suspect as f64) < 0.05 * paired as f64,
+        "{suspect} of {paired} pairings look wrong"
+    );
+}
+
+#[test]
+fn laser_ekf_meets_the_accuracy_goals() {
+    let (_, ds) = dataset();
+    let r = laser_ekf::run(ds, &LaserEkfOptions::default()).unwrap();
+    let e = evaluate(&r.estimates).unwrap();
+    assert_goals("laser EKF", &e, 0.05, 0.5);
+    assert!(
+        e.estimate.final_position <= 0.05,
+        "final error {}",
+        e.estimate.final_position
+    );
+    let errs = map_errors(&r.map, &ds.map.walls);
+    assert!(errs.len() >= 10, "map too small: {}", errs.len());
+    for m in &errs {
+        assert!(m.wall.is_some(), "map segment {} matches no wall", m.index);
+        assert!(
+            m.distance <= 0.03 && m.angle <= 1f64.to_radians(),
+            "map segment {m:?} off its wall"
+        );
+    }
+}
+
+fn run_all(dataset: &Path, out: &Path, threads: &str) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_cps"))
+        .args(["run-all", "--dataset"])
+        .arg(dataset)
+        .arg("--out")
+        .arg(out)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .expect("cps runs")
+}
+
+#[test]
+fn run_all_writes_the_report_deterministically() {
+    let (dir, _) = dataset();
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let out = run_all(dir, &a, "1");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("monocular EIF") && stdout.contains("laser EKF"),
+        "{stdout}"
+    );
+    for f in [
+        "report.json",
+        "report.md",
+        "trajectory_true.tum",
+        "trajectory_odometry.tum",
+        "trajectory_monocular_eif.tum",
+        "trajectory_laser_ekf.tum",
+        "fig3_map_trajectories.svg",
+        "fig3_map_trajectories.png",
+        "fig6_edges_fusion.png",
+        "fig7_eif_trajectory.png",
+        "fig8_laser_map.png",
+        "fig9_errors_monocular.png",
+        "fig9_errors_laser.svg",
+    ] {
+        assert!(a.join(f).is_file(), "missing {f}");
+    }
+    // Nothing half-written is left behind.
+    for e in std::fs::read_dir(&a).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with('.'), "temporary file {name} left");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["monocular"]["evaluation"]["estimate"]["rms_position"]
+            .as_f64()
+            .unwrap()
+            < 0.05
+    );
+    // TUM lines: time x y z qx qy qz qw.
+    let tum = std::fs::read_to_string(a.join("trajectory_laser_ekf.tum")).unwrap();
+    assert!(tum.lines().skip(1).all(|l| l.split(' ').count() == 8));
+    // Same inputs, other thread count: byte-identical report.json.
+    let out = run_all(dir, &b, "2");
+    assert!(out.status.success());
+    assert_eq!(
+        std::fs::read(a.join("report.json")).unwrap(),
+        std::fs::read(b.join("report.json")).unwrap(),
+        "report.json differs between 1 and 2 threads"
+    );
+}
