@@ -82,6 +82,11 @@ pub struct RunAllArgs {
     /// Output directory.
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
+    /// Also rewrite the results section of this README (between the
+    /// `<!-- results:start -->` and `<!-- results:end -->` markers) with the run's table,
+    /// and copy the figures (PNG) into `docs/figures/` next to it.
+    #[arg(long)]
+    pub readme: Option<PathBuf>,
 }
 
 /// An error of the program, with its exit code.
@@ -212,6 +217,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         None => run_all(&RunAllArgs {
             dataset: None,
             out: PathBuf::from("out"),
+            readme: None,
         }),
         Some(Command::Simulate(a)) => simulate(&a),
         Some(Command::Import(a)) => crate::commands::import::run(&a),
@@ -364,13 +370,72 @@ fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
         laser,
         comparison,
     };
-    finish(&a.out, &ds, &report)
+    finish(&a.out, &ds, &report)?;
+    if let Some(readme) = &a.readme {
+        update_readme(readme, &a.out, &report)?;
+        println!("updated {}", readme.display());
+    }
+    Ok(())
 }
 
 fn finish(out: &Path, ds: &Dataset, report: &Report) -> Result<(), CliError> {
     write_report(out, ds, report)?;
     println!("{}", summary_table(report));
     println!("report: {}", out.join("report.md").display());
+    Ok(())
+}
+
+/// Rewrites the results section of a README with the run's tables and figures.
+///
+/// # Errors
+/// [`CliError::Input`] if the README has no results markers; [`CliError::Failure`] if a file
+/// cannot be written.
+pub fn update_readme(readme: &Path, out: &Path, report: &Report) -> Result<(), CliError> {
+    const START: &str = "<!-- results:start -->";
+    const END: &str = "<!-- results:end -->";
+    let text = std::fs::read_to_string(readme)
+        .map_err(|e| CliError::Input(format!("{}: {e}", readme.display())))?;
+    let (Some(i), Some(j)) = (text.find(START), text.find(END)) else {
+        return Err(CliError::Input(format!(
+            "{}: no `{START}` … `{END}` markers",
+            readme.display()
+        )));
+    };
+    if j < i {
+        return Err(CliError::Input(format!(
+            "{}: results markers out of order",
+            readme.display()
+        )));
+    }
+    let base = readme.parent().unwrap_or(Path::new("."));
+    let figdir = base.join("docs").join("figures");
+    let md = std::fs::read_to_string(out.join("report.md"))
+        .map_err(|e| CliError::Failure(format!("{}: {e}", out.join("report.md").display())))?;
+    // Copy the PNG figures the report links to and point the links at the copies.
+    let mut section = String::new();
+    section.push_str(&format!(
+        "Produced by `cargo run --release -- run-all --readme README.md` (cps {}) on the dataset `{}` ({} steps).\n\n",
+        report.version, report.dataset, report.steps
+    ));
+    for line in md.lines().skip(1) {
+        if let Some(rest) = line.strip_prefix("![")
+            && let Some(k) = rest.find("](")
+        {
+            let name = rest[k + 2..].trim_end_matches(')');
+            let bytes = std::fs::read(out.join(name))
+                .map_err(|e| CliError::Failure(format!("{}: {e}", out.join(name).display())))?;
+            crate::io::write_atomic(&figdir.join(name), &bytes)?;
+            section.push_str(&format!("![{}](docs/figures/{name})\n", &rest[..k]));
+            continue;
+        }
+        let line = line
+            .strip_prefix("## ")
+            .map_or(line.to_owned(), |h| format!("### {h}"));
+        section.push_str(&line);
+        section.push('\n');
+    }
+    let new = format!("{}{START}\n{section}{}", &text[..i], &text[j..]);
+    crate::io::write_atomic(readme, new.as_bytes())?;
     Ok(())
 }
 
