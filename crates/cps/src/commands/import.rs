@@ -188,6 +188,29 @@ fn carmen(a: &CarmenArgs) -> Result<(), CliError> {
 fn mrclam(a: &MrclamArgs) -> Result<(), CliError> {
     let t0 = Instant::now();
     check_dir(&a.dir)?;
+    if !(1..=5).contains(&a.robot) {
+        return Err(CliError::Input(format!(
+            "cps import mrclam: --robot {}: must be 1 to 5",
+            a.robot
+        )));
+    }
+    // the importer's files, plain or gzip: each must be there and not empty
+    let robot = format!("Robot{}", a.robot);
+    for name in [
+        "Barcodes.dat".to_owned(),
+        "Landmark_Groundtruth.dat".to_owned(),
+        format!("{robot}_Odometry.dat"),
+        format!("{robot}_Measurement.dat"),
+        format!("{robot}_Groundtruth.dat"),
+    ] {
+        let plain = a.dir.join(&name);
+        let gz = a.dir.join(format!("{name}.gz"));
+        if plain.exists() || !gz.exists() {
+            check_file(&plain)?;
+        } else {
+            check_file(&gz)?;
+        }
+    }
     let options = MrclamOptions {
         robot: a.robot,
         start: a.start,
