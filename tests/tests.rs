@@ -1,5 +1,9 @@
 //! End-to-end tests of the whole pipeline (one integration binary).
 
+mod bad_input;
+
+mod commands;
+
 mod e2e;
 
 #[test]
