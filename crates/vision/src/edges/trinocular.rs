@@ -23,7 +23,8 @@
 //! Every pair (left edge, right edge) of one polarity whose rays meet in front of both
 //! cameras within the range limits predicts a bearing in the centre camera; centre edges
 //! within `gate_deg` of it are tried as the third ray and the triplet kept if it passes the
-//! χ² test. Triplets are then accepted greedily by increasing χ², each edge used once.
+//! χ² test. Triplets whose edges appear in no other triplet are accepted first, then the
+//! rest greedily by increasing χ², each edge used once.
 //! Cost: `O(n_left · n_right · log n_centre)`.
 
 use cps_spmodel::{Location, UncertainLocation, point_entity};
@@ -303,7 +304,24 @@ pub fn match_trinocular(
             }
         }
     }
-    candidates.sort_by(|a, b| a.triangulation.chi2.total_cmp(&b.triangulation.chi2));
+    // Unique candidates first (triplets none of whose edges appears in another triplet, as
+    // the paper's pairing does), then the rest greedily by increasing χ².
+    let mut count: [Vec<u32>; 3] = [
+        vec![0; rays[0].len()],
+        vec![0; rays[1].len()],
+        vec![0; rays[2].len()],
+    ];
+    for c in &candidates {
+        for v in 0..3 {
+            count[v][c.edges[v]] += 1;
+        }
+    }
+    let unique = |c: &TrinocularEdge| (0..3).all(|v| count[v][c.edges[v]] == 1);
+    candidates.sort_by(|a, b| {
+        unique(b)
+            .cmp(&unique(a))
+            .then(a.triangulation.chi2.total_cmp(&b.triangulation.chi2))
+    });
     let mut used: [Vec<bool>; 3] = [
         vec![false; rays[0].len()],
         vec![false; rays[1].len()],
