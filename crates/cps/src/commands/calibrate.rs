@@ -418,6 +418,11 @@ fn from_dataset(dir: &Path) -> Result<CalibrationOut, CliError> {
         let mut world = Vec::new();
         let mut image_pts = Vec::new();
         let mut used = Vec::new();
+        // Tsai's method needs the world origin in front of the camera (Tz > 0), which the
+        // robot origin is not (the cameras sit ahead of it): the points are calibrated in
+        // the frame B of the first pattern position (p_B = R_Bᵀ (p_R − t_B), mm) and the
+        // camera mapped back to the robot frame afterwards.
+        let mut base: Option<(Matrix3<f64>, Vector3<f64>)> = None;
         for ci in ds.calibration.iter().filter(|c| c.camera == cam.name) {
             let cps_dataset::CalibrationPattern::SquareGrid {
                 rows,
@@ -459,7 +464,8 @@ fn from_dataset(dir: &Path) -> Result<CalibrationOut, CliError> {
             for (pw, pi) in det.world_points.iter().zip(&det.image_points) {
                 let p_p = Vector3::new((pw.x - s_mm / 2.0) / 1000.0, (top - pw.y) / 1000.0, 0.0);
                 let p_r = (r * p_p + t) * 1000.0;
-                world.push(Point3::from(p_r));
+                let (rb, tb) = *base.get_or_insert((r, t * 1000.0));
+                world.push(Point3::from(rb.transpose() * (p_r - tb)));
                 image_pts.push(*pi);
             }
             used.push(path.display().to_string());
@@ -473,8 +479,14 @@ fn from_dataset(dir: &Path) -> Result<CalibrationOut, CliError> {
         let pts =
             CalibrationPoints::new(world, image_pts).map_err(|e| input_from(&calib_file, &e))?;
         let n = pts.len();
-        let cal = calibrate_noncoplanar_full(&sensor, &pts, &FullOptions::default())
+        let mut cal = calibrate_noncoplanar_full(&sensor, &pts, &FullOptions::default())
             .map_err(|e| input_from(&calib_file, &e))?;
+        if let Some((rb, tb)) = base {
+            // p_c = R p_B + T = R R_Bᵀ p_R + (T − R R_Bᵀ t_B)
+            let r_rc = cal.camera.r * rb.transpose();
+            cal.camera.t -= r_rc * tb;
+            cal.camera.r = r_rc;
+        }
         let c = &cal.camera;
         let versus = Versus {
             f: c.f - truth.f,
