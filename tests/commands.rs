@@ -235,3 +235,40 @@ fn import_carmen_with_join_table_and_mrclam_window() {
     assert!(j["steps"].as_u64().unwrap() > 50);
     assert!(j["stats"]["landmark_measurements"].as_u64().unwrap() > 20);
 }
+
+#[test]
+fn calibrate_simulated_dataset_recovers_the_true_cameras() {
+    let t = tempfile::tempdir().unwrap();
+    let ds = t.path().join("ds");
+    // calibration images only (no per-step images: the expensive part)
+    let scenario = cps::sim::Scenario::cps_lab().unwrap();
+    let opts = cps::sim::SimOptions {
+        laser: false,
+        images: false,
+        calibration: true,
+    };
+    let exp = cps::sim::simulate_with(&scenario, 1, &opts).unwrap();
+    cps::sim::write_dataset(&exp, &ds).unwrap();
+    let out = t.path().join("cal");
+    run_ok(&["calibrate", "--dataset", ds.to_str().unwrap()], &out);
+    let j = json(&out.join("calibration.json"));
+    assert_eq!(j["mode"], "dataset");
+    let cams = j["cameras"].as_array().unwrap();
+    assert_eq!(cams.len(), 3);
+    for c in cams {
+        let v = &c["versus_manifest"];
+        let name = c["name"].as_str().unwrap();
+        assert!(f(&v["f"]).abs() < 0.02, "{name}: Δf {}", v["f"]);
+        assert!(f(&v["center"][0]).abs() < 1.0 && f(&v["center"][1]).abs() < 1.0);
+        for k in 0..3 {
+            assert!(
+                f(&v["translation"][k]).abs() < 2.0,
+                "{name}: ΔT {}",
+                v["translation"]
+            );
+        }
+        assert!(f(&v["rotation"]).abs() < 1e-3);
+        assert!(f(&c["report"]["distorted"]["rms"]) < 0.5);
+        assert!(out.join(format!("camera-{name}.json")).is_file());
+    }
+}
