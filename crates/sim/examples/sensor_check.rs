@@ -68,11 +68,7 @@ fn main() {
     let scans: Vec<Scan> = exp
         .scans
         .iter()
-        .map(|s| {
-            Scan::uniform(s.angle_min, s.angle_increment, s.ranges.clone())
-                .with_sensor(exp.x_rl)
-                .with_range_limits(0.02, s.max_range)
-        })
+        .map(|s| s.to_laser_scan(&exp.x_rl, sc.laser.range_sigma))
         .collect();
     let feats = segment_scans(&scans, &SegmentationOptions::default()).unwrap();
     let segs: Vec<usize> = feats.iter().map(|f| f.segments.len()).collect();

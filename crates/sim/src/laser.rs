@@ -59,6 +59,19 @@ impl SimScan {
     pub fn angle(&self, i: usize) -> f64 {
         self.angle_min + i as f64 * self.angle_increment
     }
+
+    /// The scan as `cps_laser` takes it: sensor at `x_rl` on the robot, range σ of the
+    /// configuration (no bearing noise is simulated), valid ranges `[0.02, max_range)`.
+    pub fn to_laser_scan(&self, x_rl: &Location, range_sigma: f64) -> cps_laser::Scan {
+        cps_laser::Scan::uniform(self.angle_min, self.angle_increment, self.ranges.clone())
+            .with_sensor(*x_rl)
+            .with_range_limits(0.02, self.max_range)
+            .with_noise(cps_laser::NoiseModel {
+                sigma_range: range_sigma,
+                sigma_range_per_m: 0.0,
+                sigma_bearing: 0.0,
+            })
+    }
 }
 
 /// Simulates one scan from the laser location `x_wl`, drawing noise from `rng`.
