@@ -25,7 +25,7 @@ fn bench(c: &mut Criterion) {
     c.bench_function("lab: trajectory + 82 scans", |b| {
         b.iter(|| cps_sim::simulate_laser_only(&lab, 1).unwrap())
     });
-    c.bench_function("floor: trajectory + 520 scans", |b| {
+    c.bench_function("floor: trajectory + 532 scans", |b| {
         b.iter(|| cps_sim::simulate_laser_only(&floor, 1).unwrap())
     });
 }
