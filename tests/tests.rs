@@ -6,6 +6,8 @@ mod commands;
 
 mod e2e;
 
+mod realdata_mrclam;
+
 #[test]
 fn crates_link() {
     let x = cps::spmodel::Location::new(1.0, 2.0, 0.5);

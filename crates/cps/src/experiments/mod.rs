@@ -7,6 +7,7 @@
 //! Both return the per-step estimates ([`crate::eval::StepEstimate`]) that
 //! [`crate::eval::evaluate`] scores against the ground truth.
 
+pub mod landmarks;
 pub mod laser_ekf;
 pub mod monocular_eif;
 
