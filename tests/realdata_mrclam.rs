@@ -156,3 +156,84 @@ fn align_2d_recovers_a_rigid_motion() {
     assert!((e.x - t.x).abs() < 1e-12 && (e.y - t.y).abs() < 1e-12);
     assert!((e.phi - t.phi).abs() < 1e-12);
 }
+
+/// The whole robot-3 log of dataset 6 (886 s): run with
+/// `CPS_MRCLAM_DIR=<dir with MRCLAM_Dataset6 files> cargo test -p cps --test integration
+/// realdata_mrclam::full_log -- --ignored --nocapture`; prints the figures of
+/// docs/realdata-mrclam.md.
+#[test]
+#[ignore]
+fn full_log() {
+    let Ok(dir) = std::env::var("CPS_MRCLAM_DIR") else {
+        eprintln!("CPS_MRCLAM_DIR not set");
+        return;
+    };
+    let ds = import_mrclam(std::path::Path::new(&dir), &MrclamOptions::default())
+        .unwrap()
+        .0;
+    for mode in [LandmarkMode::BearingOnly, LandmarkMode::RangeBearing] {
+        for association in [
+            LandmarkAssociation::Known,
+            LandmarkAssociation::Jcbb,
+            LandmarkAssociation::UniqueCandidate,
+            LandmarkAssociation::NearestNeighbour,
+        ] {
+            let q = std::env::var("CPS_MRCLAM_Q").map_or(60.0, |v| v.parse().unwrap());
+            let opts = LandmarkOptions {
+                mode,
+                association,
+                odometry_noise_scale: q,
+                ..Default::default()
+            };
+            let t = std::time::Instant::now();
+            let r = run_localization(&ds, &opts).unwrap();
+            let ev = evaluate(&r.estimates).unwrap();
+            if std::env::var("CPS_MRCLAM_DIAG").is_ok() {
+                for st in ev.steps.iter().step_by(200) {
+                    let e = st.error[0].hypot(st.error[1]);
+                    eprintln!(
+                        "  t {:.1} err {:.3} m {:.2}° σx {:.3}",
+                        st.time,
+                        e,
+                        st.error[2].to_degrees(),
+                        st.sigma[0]
+                    );
+                }
+            }
+            show(
+                &format!(
+                    "{mode:?} {association}: paired {}/{} wrong {} ({:.1} %), {:.2} s",
+                    r.paired,
+                    r.sightings,
+                    r.wrong,
+                    100.0 * r.wrong_share(),
+                    t.elapsed().as_secs_f64()
+                ),
+                &ev,
+            );
+        }
+    }
+    for association in [LandmarkAssociation::Jcbb, LandmarkAssociation::Known] {
+        let m = run_mapping(
+            &ds,
+            &LandmarkOptions {
+                association,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let ev = evaluate(&m.estimates).unwrap();
+        show(
+            &format!(
+                "mapping {association}: map rms {:.3} m (unaligned {:.3}), {} landmarks, {} duplicates, wrong {}/{}",
+                m.rms_error,
+                m.rms_error_unaligned,
+                m.landmarks_mapped,
+                m.duplicates,
+                m.wrong,
+                m.paired
+            ),
+            &ev,
+        );
+    }
+}

@@ -105,6 +105,11 @@ pub struct LandmarkOptions {
     /// Map building: a sighting compatible with no feature at this (wider) significance
     /// starts a new feature. Default 1e-4.
     pub new_feature_alpha: f64,
+    /// With [`LandmarkAssociation::Known`], drop the pairings that fail the χ² gate on
+    /// their own (range and bearing outliers). Default `false`: on the whole robot-3 log
+    /// the estimate once drifts beyond its gate during a long gap between sightings and the
+    /// gated filter then rejects every later sighting (2.65 m RMS instead of 0.17 m).
+    pub gate_known: bool,
     /// Iterated EIF options.
     pub iterated: IteratedOptions,
 }
@@ -123,6 +128,7 @@ impl Default for LandmarkOptions {
             max_range: 8.0,
             half_fov: 0.65,
             new_feature_alpha: 1e-4,
+            gate_known: false,
             iterated: IteratedOptions {
                 max_iterations: 30,
                 tolerance: 1e-6,
@@ -490,6 +496,19 @@ fn localization_pairs(
             .enumerate()
             .filter_map(|(i, m)| index.get(&m.landmark).map(|&j| (i, j)))
             .collect();
+        // Outliers (≈ 2 % of MRCLAM's bearings lie beyond 5σ) are gated individually.
+        let mut kept = Vec::with_capacity(pairs.len());
+        for (i, j) in pairs {
+            let o = MapPairingObs {
+                observed: ObservedEntity::from_uncertain(&obs[i])?,
+                map: map[j].1.clone(),
+            };
+            let inn = eif.innovation(&o)?;
+            if !opts.gate_known || gate.accepts(inn.mahalanobis2, inn.f.len()) {
+                kept.push((i, j));
+            }
+        }
+        let pairs = kept;
         if !pairs.is_empty() {
             fuse(eif, &pairs, &all)?;
         }
