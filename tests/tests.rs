@@ -6,6 +6,8 @@ mod commands;
 
 mod e2e;
 
+mod realdata_laser;
+
 mod realdata_mrclam;
 
 #[test]

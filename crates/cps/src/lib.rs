@@ -17,4 +17,6 @@ pub mod eval;
 pub mod experiments;
 pub mod io;
 pub mod plot;
+pub mod realdata;
 pub mod report;
+pub mod scoring;

@@ -19,11 +19,13 @@ use cps_association::{
 use cps_dataset::Dataset;
 use cps_filters::{ObservedEntity, PairingObs, SpMap};
 use cps_laser::{NoiseModel, Scan, SegmentationOptions, Segmenter};
-use cps_spmodel::Segment;
-use nalgebra::{DMatrix, Vector2};
+use cps_spmodel::{Location, Segment, normalize_angle};
+use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{Association, ExperimentError, initial_location, odometry_increment};
+use super::{
+    Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
+};
 use crate::eval::{StepEstimate, robot_covariance_world};
 
 /// Options of the laser experiment.
@@ -53,6 +55,40 @@ pub struct LaserEkfOptions {
     pub pre_gate: bool,
     /// Segmentation options.
     pub segmentation: SegmentationOptions,
+    /// Largest plausible speed (m/s): a larger logged odometric increment is a glitch and is
+    /// replaced by the previous increment (constant velocity) with a wide covariance.
+    pub max_speed: f64,
+    /// Largest plausible turn rate (rad/s), as `max_speed` (the MIT log's 85° jump).
+    pub max_turn_rate: f64,
+    /// Odometry lag: σ of the increment's error added as this fraction of the increment
+    /// (translation and rotation; 0.1 s lag at 4.7 scans/s ≈ 0.5).
+    pub lag_fraction: f64,
+    /// σ (m) added to a replaced increment's translation.
+    pub replaced_sigma_translation: f64,
+    /// σ (rad) added to a replaced increment's rotation.
+    pub replaced_sigma_rotation: f64,
+    /// Correct the prediction with a quick scan-to-map alignment before the EKF update.
+    pub align: bool,
+    /// Gauss–Newton iterations of the alignment.
+    pub align_iterations: usize,
+    /// Correspondence distance (m) of a scan point to a map segment (2× in the first
+    /// iteration, shrinking to 1×).
+    pub align_max_distance: f64,
+    /// Huber threshold (m) of the alignment residuals.
+    pub align_huber: f64,
+    /// σ (m) of a scan point's distance to its wall in the alignment.
+    pub align_sigma: f64,
+    /// Fewest matched points for the alignment to be used.
+    pub align_min_points: usize,
+    /// Use every n-th beam in the alignment.
+    pub align_beam_stride: usize,
+    /// Longest range (m) used in the alignment.
+    pub align_max_range: f64,
+    /// A map segment is a pairing candidate of a local one if the local endpoint nearer to
+    /// its line lies within this distance (m) …
+    pub candidate_distance: f64,
+    /// … and their directions differ by less than this (rad).
+    pub candidate_angle: f64,
 }
 
 impl Default for LaserEkfOptions {
@@ -68,6 +104,21 @@ impl Default for LaserEkfOptions {
             confirm_steps: 3,
             pre_gate: false,
             segmentation: SegmentationOptions::default(),
+            max_speed: 2.0,
+            max_turn_rate: 2.0,
+            lag_fraction: 0.5,
+            replaced_sigma_translation: 0.2,
+            replaced_sigma_rotation: 0.3,
+            align: true,
+            align_iterations: 8,
+            align_max_distance: 0.2,
+            align_huber: 0.05,
+            align_sigma: 0.05,
+            align_min_points: 20,
+            align_beam_stride: 3,
+            align_max_range: 20.0,
+            candidate_distance: 1.0,
+            candidate_angle: 0.6,
         }
     }
 }
@@ -209,6 +260,136 @@ pub fn run(ds: &Dataset, opts: &LaserEkfOptions) -> Result<LaserEkfResult, Exper
     run_with_progress(ds, opts, &mut |_, _| {})
 }
 
+/// How the prediction of a step was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Increment {
+    /// The odometric increment as logged.
+    Odometry,
+    /// The logged increment was implausible (a jump, or zero while moving): the previous
+    /// increment (constant velocity) with an inflated covariance.
+    Replaced,
+}
+
+/// The robust odometric increment of step `k` (see [`LaserEkfOptions::max_speed`]): the
+/// logged one with its covariance widened for the lag, or, when it is implausible, the
+/// previous increment with a wide covariance.
+fn robust_increment(
+    ds: &Dataset,
+    k: usize,
+    previous: &Location,
+    opts: &LaserEkfOptions,
+) -> (Location, Matrix3<f64>, Increment) {
+    let (u, q) = odometry_increment(ds, k);
+    let dt = (ds.trajectory[k].time - ds.trajectory[k - 1].time).max(0.0);
+    let d = u.x.hypot(u.y);
+    let moving = previous.x.hypot(previous.y) > 1e-3 || previous.phi.abs() > 1e-3;
+    let zero = d < 1e-9 && u.phi.abs() < 1e-9;
+    let jump = d > opts.max_speed * dt + 0.05 || u.phi.abs() > opts.max_turn_rate * dt + 0.05;
+    let lag = |u: &Location, q: Matrix3<f64>| {
+        let f = opts.lag_fraction;
+        let st = f * u.x.hypot(u.y);
+        let sr = f * u.phi.abs();
+        q + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr))
+    };
+    if jump || (zero && moving) {
+        let (_, qp) = ((), odometry_covariance(previous, &default_noise(ds)));
+        let st = opts.replaced_sigma_translation;
+        let sr = opts.replaced_sigma_rotation;
+        let q =
+            lag(previous, qp) + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
+        (*previous, q, Increment::Replaced)
+    } else {
+        (u, lag(&u, q), Increment::Odometry)
+    }
+}
+
+fn default_noise(ds: &Dataset) -> cps_dataset::OdometryNoise {
+    ds.manifest
+        .odometry
+        .clone()
+        .unwrap_or(cps_dataset::OdometryNoise {
+            translation_per_metre: 0.05,
+            translation_floor: 0.002,
+            rotation_per_radian: 0.02,
+            rotation_per_metre: 0.01,
+            rotation_floor: 0.001,
+        })
+}
+
+/// A map segment prepared for the point-to-segment alignment: an endpoint, the unit
+/// direction, the unit normal and the length.
+struct AlignSegment {
+    a: Vector2<f64>,
+    dir: Vector2<f64>,
+    normal: Vector2<f64>,
+    length: f64,
+}
+
+/// Quick scan-to-map alignment (Gauss–Newton, point-to-segment, Huber weights) of the scan
+/// points `pts` (robot frame) against the map segments, with the prediction `x0` and its
+/// world-frame covariance `p0` as a prior (so that a corridor's unconstrained direction stays
+/// at the prediction). Returns the aligned location and the number of inlier points, or
+/// `None` if too few points found a segment.
+fn align_to_map(
+    x0: &Location,
+    p0: &Matrix3<f64>,
+    pts: &[Vector2<f64>],
+    segs: &[AlignSegment],
+    opts: &LaserEkfOptions,
+) -> Option<(Location, usize)> {
+    let prior = (p0 + Matrix3::from_diagonal(&Vector3::new(1e-6, 1e-6, 1e-7))).try_inverse()?;
+    let mut x = *x0;
+    let mut inliers = 0;
+    let iters = opts.align_iterations.max(1);
+    for it in 0..iters {
+        // Correspondence distance shrinks from 2× to 1× the option over the iterations.
+        let dmax = opts.align_max_distance * (2.0 - it as f64 / (iters - 1).max(1) as f64);
+        let (s, c) = x.phi.sin_cos();
+        let mut h = Matrix3::<f64>::zeros();
+        let mut g = Vector3::<f64>::zeros();
+        inliers = 0;
+        for p in pts {
+            let pw = Vector2::new(x.x + c * p.x - s * p.y, x.y + s * p.x + c * p.y);
+            let mut best: Option<(f64, &AlignSegment)> = None;
+            for sg in segs {
+                let v = pw - sg.a;
+                let t = v.dot(&sg.dir);
+                if t < -opts.overlap_margin * 0.5 || t > sg.length + opts.overlap_margin * 0.5 {
+                    continue;
+                }
+                let r = v.dot(&sg.normal);
+                if r.abs() < dmax && best.is_none_or(|(b, _)| r.abs() < b.abs()) {
+                    best = Some((r, sg));
+                }
+            }
+            let Some((r, sg)) = best else { continue };
+            inliers += 1;
+            let w = if r.abs() <= opts.align_huber {
+                1.0
+            } else {
+                opts.align_huber / r.abs()
+            };
+            // ∂pw/∂φ = (−(pw_y − y), pw_x − x).
+            let dphi = Vector2::new(-(pw.y - x.y), pw.x - x.x);
+            let j = Vector3::new(sg.normal.x, sg.normal.y, sg.normal.dot(&dphi));
+            let wn = w / (opts.align_sigma * opts.align_sigma);
+            h += j * j.transpose() * wn;
+            g += j * (r * wn);
+        }
+        if inliers < opts.align_min_points {
+            return None;
+        }
+        let dx = Vector3::new(x.x - x0.x, x.y - x0.y, normalize_angle(x.phi - x0.phi));
+        let hh = h + prior;
+        let step = hh.try_inverse()? * -(g + prior * dx);
+        x = Location::new(x.x + step.x, x.y + step.y, normalize_angle(x.phi + step.z));
+        if step.x.hypot(step.y) < 1e-4 && step.z.abs() < 1e-5 {
+            break;
+        }
+    }
+    Some((x, inliers))
+}
+
 /// [`run`], calling `progress(k, &map)` after each step k with the map as it stands.
 ///
 /// # Errors
@@ -232,11 +413,68 @@ pub fn run_with_progress(
     let mut steps = Vec::with_capacity(ds.trajectory.len());
     // Per map feature: (step created, times paired since).
     let mut tracks: Vec<(usize, usize)> = Vec::new();
+    let mut previous_u = Location::identity();
+    let mut points = Vec::new();
+    let mut align_pts: Vec<Vector2<f64>> = Vec::new();
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
+        let scan = scan_of(ds, k)?;
         if k > 0 {
-            let (u, q) = odometry_increment(ds, k);
+            let (mut u, q, kind) = robust_increment(ds, k, &previous_u, opts);
+            // The corrected prediction: align the scan to the map from the odometric
+            // prediction, with the increment's covariance as the prior.
+            if opts.align
+                && map.len() >= 2
+                && let Some(scan) = &scan
+            {
+                {
+                    let x_prev = map.robot();
+                    let x_pred = x_prev.compose(&u);
+                    let p_pred = robot_covariance_world(&x_pred, &q);
+                    if scan.points_into(&mut points).is_ok() {
+                        align_pts.clear();
+                        align_pts.extend(
+                            points
+                                .iter()
+                                .step_by(opts.align_beam_stride.max(1))
+                                .filter(|p| p.range <= opts.align_max_range)
+                                .map(|p| p.pos),
+                        );
+                        let mut segs = Vec::with_capacity(map.len());
+                        for j in 0..map.len() {
+                            let sg = map.segment(j).map_err(|e| err(&e))?;
+                            let (a, b) = sg.endpoints();
+                            let l = (b - a).norm();
+                            if l < 1e-6 {
+                                continue;
+                            }
+                            let dir = (b - a) / l;
+                            // Only segments that a beam from here can reach.
+                            let v = Vector2::new(x_pred.x, x_pred.y) - a;
+                            let t = v.dot(&dir).clamp(0.0, l);
+                            if (v - dir * t).norm() > opts.align_max_range + 1.0 {
+                                continue;
+                            }
+                            segs.push(AlignSegment {
+                                a,
+                                dir,
+                                normal: Vector2::new(-dir.y, dir.x),
+                                length: l,
+                            });
+                        }
+                        if let Some((x_al, _)) =
+                            align_to_map(&x_pred, &p_pred, &align_pts, &segs, opts)
+                        {
+                            u = x_prev.relative(&x_al);
+                        }
+                    }
+                }
+            }
             map.predict(u, q).map_err(|e| err(&e))?;
+            previous_u = match kind {
+                Increment::Odometry => odometry_increment(ds, k).0,
+                Increment::Replaced => previous_u,
+            };
         }
         let mut record = LaserStep {
             step: k,
@@ -249,8 +487,8 @@ pub fn run_with_progress(
             pre_gated: 0,
             compatible: 0,
         };
-        if let Some(scan) = scan_of(ds, k)? {
-            let feats = segmenter.segment(&scan).map_err(|e| err(&e))?;
+        if let Some(scan) = &scan {
+            let feats = segmenter.segment(scan).map_err(|e| err(&e))?;
             let local: Vec<Segment> = feats
                 .segments
                 .iter()
@@ -260,53 +498,95 @@ pub fn run_with_progress(
                 .collect();
             record.segments = local.len();
             let x_wr = map.robot();
-            // Association against the current map.
+            // Association against the map features near the local segments, in a reduced
+            // state [robot, candidates] (block accessors: no O(n²) copy of the covariance).
             let mut pairing: Vec<Option<usize>> = vec![None; local.len()];
             if !map.is_empty() && !local.is_empty() {
-                let observations = local.iter().map(|s| s.edge.clone()).collect();
-                let mut features = Vec::with_capacity(map.len());
-                let mut segs = Vec::with_capacity(map.len());
+                let obs_world: Vec<(Vector2<f64>, Vector2<f64>)> = local
+                    .iter()
+                    .map(|s| {
+                        let (a, b) = s.endpoints();
+                        (x_wr.transform_point(&a), x_wr.transform_point(&b))
+                    })
+                    .collect();
+                let obs_phi: Vec<f64> = local
+                    .iter()
+                    .map(|s| x_wr.compose(&s.edge.loc).phi)
+                    .collect();
+                let mut cand = Vec::new();
+                let mut segs = Vec::new();
                 for j in 0..map.len() {
-                    let ent = map.feature_entity(j).map_err(|e| err(&e))?;
-                    let off = map.feature_offset(j).map_err(|e| err(&e))?;
-                    features.push(MapFeature::in_state(ent, off));
-                    segs.push(map.segment(j).map_err(|e| err(&e))?);
+                    let sg = map.segment(j).map_err(|e| err(&e))?;
+                    let l = sg.edge.loc;
+                    let near = obs_world.iter().zip(&obs_phi).any(|((a, b), phi)| {
+                        let pa = l.inverse_transform_point(a);
+                        let pb = l.inverse_transform_point(b);
+                        let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
+                        hi >= sg.start - opts.overlap_margin
+                            && lo <= sg.end + opts.overlap_margin
+                            && pa.y.abs().min(pb.y.abs()) < opts.candidate_distance
+                            && normalize_angle(phi - l.phi).abs() < opts.candidate_angle
+                    });
+                    if near {
+                        cand.push(j);
+                        segs.push(sg);
+                    }
                 }
-                let inner =
-                    EntityModel::new(x_wr, Some(0), observations, features, map.state_dim())
+                if !cand.is_empty() {
+                    let dim = 3 + 2 * cand.len();
+                    let mut p = DMatrix::zeros(dim, dim);
+                    let rc = map.robot_cov();
+                    p.view_mut((0, 0), (3, 3)).copy_from(&rc);
+                    let mut features = Vec::with_capacity(cand.len());
+                    for (a, &j) in cand.iter().enumerate() {
+                        let oa = 3 + 2 * a;
+                        let ent = map.feature_entity(j).map_err(|e| err(&e))?;
+                        let rf = map.robot_feature_cross(j).map_err(|e| err(&e))?;
+                        p.view_mut((0, oa), (3, 2)).copy_from(&rf);
+                        p.view_mut((oa, 0), (2, 3)).copy_from(&rf.transpose());
+                        p.view_mut((oa, oa), (2, 2)).copy_from(&ent.cov);
+                        for (b, &i) in cand.iter().enumerate().take(a) {
+                            let ob = 3 + 2 * b;
+                            let fc = map.feature_cross(j, i).map_err(|e| err(&e))?;
+                            p.view_mut((oa, ob), (2, 2)).copy_from(&fc);
+                            p.view_mut((ob, oa), (2, 2)).copy_from(&fc.transpose());
+                        }
+                        features.push(MapFeature::in_state(ent, oa));
+                    }
+                    let observations = local.iter().map(|s| s.edge.clone()).collect();
+                    let inner = EntityModel::new(x_wr, Some(0), observations, features, dim)
                         .map_err(|e| err(&e))?
                         .with_options(EntityModelOptions {
                             pre_gate: opts.pre_gate,
                             ..EntityModelOptions::default()
                         });
-                let model = SegmentModel {
-                    inner,
-                    obs_world: local
+                    let model = SegmentModel {
+                        inner,
+                        obs_world,
+                        map: segs,
+                        margin: opts.overlap_margin,
+                    };
+                    let compat =
+                        CompatibilityMatrix::compute(&model, &p, &gate).map_err(|e| err(&e))?;
+                    record.tested = compat.tested;
+                    record.pre_gated = compat.pre_gated + map.len() - cand.len();
+                    record.compatible = compat.candidates.iter().map(Vec::len).sum();
+                    let hyp = match opts.association {
+                        Association::NearestNeighbour => nearest_neighbour(&compat, &p, &gate),
+                        Association::Jcbb => {
+                            jcbb(&compat, &p, &gate, &JcbbOptions::default()).map(|r| r.hypothesis)
+                        }
+                        Association::UniqueCandidate => {
+                            unique_candidate(&compat, &p, &gate, Default::default())
+                        }
+                    }
+                    .map_err(|e| err(&e))?;
+                    pairing = hyp
+                        .pairing
                         .iter()
-                        .map(|s| {
-                            let (a, b) = s.endpoints();
-                            (x_wr.transform_point(&a), x_wr.transform_point(&b))
-                        })
-                        .collect(),
-                    map: segs,
-                    margin: opts.overlap_margin,
-                };
-                let p = &map.covariance();
-                let compat = CompatibilityMatrix::compute(&model, p, &gate).map_err(|e| err(&e))?;
-                record.tested = compat.tested;
-                record.pre_gated = compat.pre_gated;
-                record.compatible = compat.candidates.iter().map(Vec::len).sum();
-                let hyp = match opts.association {
-                    Association::NearestNeighbour => nearest_neighbour(&compat, p, &gate),
-                    Association::Jcbb => {
-                        jcbb(&compat, p, &gate, &JcbbOptions::default()).map(|r| r.hypothesis)
-                    }
-                    Association::UniqueCandidate => {
-                        unique_candidate(&compat, p, &gate, Default::default())
-                    }
+                        .map(|o| o.and_then(|a| cand.get(a).copied()))
+                        .collect();
                 }
-                .map_err(|e| err(&e))?;
-                pairing = hyp.pairing;
             }
             let mut obs = Vec::new();
             for (i, s) in local.iter().enumerate() {
@@ -337,6 +617,8 @@ pub fn run_with_progress(
                     }
                 }
             }
+            // New segments: unpaired, long enough, and not lying on an existing map segment
+            // (a second copy of a wall would take the pairings of the first).
             let new: Vec<ObservedEntity> = local
                 .iter()
                 .enumerate()
