@@ -40,6 +40,29 @@ pub enum Command {
     LaserEkf(ExperimentArgs),
     /// Run both experiments and write the report with the paper's figures.
     RunAll(RunAllArgs),
+    /// Localization (or map building) from range–bearing landmark sightings, e.g. an
+    /// imported UTIAS MRCLAM robot, scored against its ground truth.
+    Landmarks(LandmarksArgs),
+}
+
+/// Options of `cps landmarks`.
+#[derive(Debug, Args)]
+pub struct LandmarksArgs {
+    /// Dataset directory with landmark sightings (e.g. from `cps import mrclam`).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Bearing only (the paper's monocular rays) or range and bearing.
+    #[arg(long, value_enum, default_value = "bearing-only")]
+    pub mode: crate::experiments::landmarks::LandmarkMode,
+    /// Pairing: by the barcodes (known), or by a strategy that ignores them.
+    #[arg(long, value_enum, default_value = "jcbb")]
+    pub association: crate::experiments::landmarks::LandmarkAssociation,
+    /// Build the landmark map (EKF, map unknown) instead of localizing with the known map.
+    #[arg(long)]
+    pub mapping: bool,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
 }
 
 /// Options of `cps simulate`.
@@ -250,6 +273,21 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
                 opts.association = s;
             }
             let l = run_laser(&ds, &opts)?;
+            // Real logs (a reference at some scans only): the relative-pose metric and ATE.
+            let real = ds.manifest.source.kind != cps_dataset::SourceKind::Simulated
+                && ds.trajectory.iter().any(|s| s.truth.is_some());
+            if real {
+                let s = crate::realdata::laser_realdata_report(&ds, &l.result, l.seconds, &a.out)?;
+                println!(
+                    "relative-pose error (Kümmerle et al. 2009) over {} reference pairs: {:.4} m, {:.3}° (odometry {:.4} m, {:.3}°); details in {}",
+                    s.relative.pairs,
+                    s.relative.mean_translation,
+                    s.relative.mean_rotation.to_degrees(),
+                    s.odometry_relative.mean_translation,
+                    s.odometry_relative.mean_rotation.to_degrees(),
+                    a.out.join("realdata_laser.md").display()
+                );
+            }
             let report = Report {
                 version: env!("CARGO_PKG_VERSION").into(),
                 dataset: ds.manifest.name.clone(),
@@ -261,7 +299,71 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             finish(&a.out, &ds, &report)
         }
         Some(Command::RunAll(a)) => run_all(&a),
+        Some(Command::Landmarks(a)) => landmarks(&a),
     }
+}
+
+fn landmarks(a: &LandmarksArgs) -> Result<(), CliError> {
+    use crate::experiments::landmarks::{LandmarkOptions, run_localization, run_mapping};
+    let ds = load(&a.dataset)?;
+    let opts = LandmarkOptions {
+        mode: a.mode,
+        association: a.association,
+        ..LandmarkOptions::default()
+    };
+    let t = Instant::now();
+    let (estimates, value, line) = if a.mapping {
+        let m = run_mapping(&ds, &opts)?;
+        let line = format!(
+            "map: {} landmarks mapped ({} duplicates), RMS error {:.3} m after alignment ({:.3} m before)",
+            m.landmarks_mapped, m.duplicates, m.rms_error, m.rms_error_unaligned
+        );
+        let v = serde_json::to_value(&m).map_err(|e| CliError::Failure(e.to_string()))?;
+        (m.estimates, v, line)
+    } else {
+        let r = run_localization(&ds, &opts)?;
+        let line = format!(
+            "pairings: {} of {} sightings, {} wrong ({:.1} %)",
+            r.paired,
+            r.sightings,
+            r.wrong,
+            100.0 * r.wrong_share()
+        );
+        let v = serde_json::to_value(&r).map_err(|e| CliError::Failure(e.to_string()))?;
+        (r.estimates, v, line)
+    };
+    let seconds = t.elapsed().as_secs_f64();
+    let evaluation = crate::eval::evaluate(&estimates);
+    let doc = serde_json::json!({ "dataset": ds.manifest.name, "result": value, "evaluation": evaluation });
+    crate::io::write_json(&a.out.join("landmarks.json"), &doc)?;
+    let est: Vec<(f64, cps_spmodel::Location)> =
+        estimates.iter().map(|s| (s.time, s.estimate)).collect();
+    crate::io::write_tum(&a.out.join("trajectory_landmarks.tum"), &est)?;
+    if let Some(e) = &evaluation {
+        crate::plot::render_panels(
+            &a.out.join("fig9_errors_landmarks"),
+            &crate::plot::error_figure("Landmark localization: errors and ±2σ bounds", e),
+        )?;
+        println!(
+            "dataset {} ({} steps), {:?} / {:?}{}: RMS {:.3} m {:.2}°, inside 2σ {:.0}/{:.0}/{:.0} %, NEES {:.2}; odometry RMS {:.3} m; {:.2} s",
+            ds.manifest.name,
+            ds.steps(),
+            a.mode,
+            a.association,
+            if a.mapping { ", mapping" } else { "" },
+            e.estimate.rms_position,
+            e.estimate.rms_heading.to_degrees(),
+            100.0 * e.inside_2sigma[0],
+            100.0 * e.inside_2sigma[1],
+            100.0 * e.inside_2sigma[2],
+            e.mean_nees,
+            e.odometry.rms_position,
+            seconds
+        );
+    }
+    println!("{line}");
+    println!("results: {}", a.out.join("landmarks.json").display());
+    Ok(())
 }
 
 fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
@@ -313,7 +415,11 @@ fn run_monocular(
     let pb = progress_bar(ds.steps(), "monocular EIF");
     let r = monocular_eif::run_with_progress(ds, dir, opts, &mut |_| pb.inc(1));
     pb.finish_and_clear();
-    Ok(MonocularReport::new(r?, t.elapsed().as_secs_f64()))
+    let mut m = MonocularReport::new(r?, t.elapsed().as_secs_f64());
+    if !crate::report::absolute_truth(ds) {
+        m.evaluation = None;
+    }
+    Ok(m)
 }
 
 fn run_laser(ds: &Dataset, opts: &LaserEkfOptions) -> Result<LaserReport, CliError> {
@@ -471,7 +577,7 @@ pub fn summary_table(r: &Report) -> String {
             e.odometry.rms_heading.to_degrees(),
             e.odometry.final_position
         )),
-        None => s.push_str(&format!("{name:<22} (no ground truth)\n")),
+        None => s.push_str(&format!("{name:<22} (no ground truth in the run's frame)\n")),
     };
     if let Some(m) = &r.monocular {
         row("monocular EIF", &m.evaluation);

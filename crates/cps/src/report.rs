@@ -156,7 +156,11 @@ impl MonocularReport {
 impl LaserReport {
     /// Builds the report part of a laser run, scoring the map against the dataset's walls.
     pub fn new(result: LaserEkfResult, ds: &Dataset, seconds: f64) -> Self {
-        let evaluation = evaluate(&result.estimates);
+        let evaluation = if absolute_truth(ds) {
+            evaluate(&result.estimates)
+        } else {
+            None
+        };
         let map = (!ds.map.walls.is_empty()).then(|| {
             let per_segment = map_errors(&result.map, &ds.map.walls);
             let matched: Vec<&MapSegmentError> =
@@ -183,6 +187,14 @@ impl LaserReport {
             seconds,
         }
     }
+}
+
+/// True if the dataset's true locations share the estimate's frame: the run starts from the
+/// true location of step 0. A real log whose reference poses live in another frame (a
+/// CARMEN log's corrected map frame) is scored by relative errors and ATE after alignment
+/// instead (`crate::realdata`).
+pub fn absolute_truth(ds: &Dataset) -> bool {
+    ds.trajectory.first().is_some_and(|s| s.truth.is_some())
 }
 
 fn walls_layer(ds: &Dataset, color: Rgb, label: &str) -> Layer {
