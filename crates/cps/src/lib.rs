@@ -16,6 +16,7 @@ pub mod commands;
 pub mod eval;
 pub mod experiments;
 pub mod io;
+pub mod montecarlo;
 pub mod plot;
 pub mod realdata;
 pub mod report;
