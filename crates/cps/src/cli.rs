@@ -43,6 +43,29 @@ pub enum Command {
     /// Localization (or map building) from range–bearing landmark sightings, e.g. an
     /// imported UTIAS MRCLAM robot, scored against its ground truth.
     Landmarks(LandmarksArgs),
+    /// Monte Carlo consistency study: N seeded simulations, both experiments on each, the
+    /// average NEES per step with its 95 % χ² bounds.
+    Montecarlo(MonteCarloArgs),
+}
+
+/// Options of `cps montecarlo`.
+#[derive(Debug, Args)]
+pub struct MonteCarloArgs {
+    /// Number of runs.
+    #[arg(long, default_value_t = 100)]
+    pub runs: usize,
+    /// Seed of the first run (run i uses `seed + i`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Scenario file (TOML); default: the built-in CPS lab.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Laser experiment only (no images: much faster).
+    #[arg(long)]
+    pub laser_only: bool,
+    /// Output directory.
+    #[arg(long, default_value = "out-montecarlo")]
+    pub out: PathBuf,
 }
 
 /// Options of `cps landmarks`.
@@ -300,7 +323,30 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         }
         Some(Command::RunAll(a)) => run_all(&a),
         Some(Command::Landmarks(a)) => landmarks(&a),
+        Some(Command::Montecarlo(a)) => montecarlo(&a),
     }
+}
+
+fn montecarlo(a: &MonteCarloArgs) -> Result<(), CliError> {
+    if a.runs == 0 {
+        return Err(CliError::Input("--runs: must be at least 1".into()));
+    }
+    let scenario = match &a.scenario {
+        Some(p) => cps_sim::Scenario::from_file(p)?,
+        None => cps_sim::Scenario::cps_lab()?,
+    };
+    let t = Instant::now();
+    let r = crate::montecarlo::run(&scenario, a.runs, a.seed, a.laser_only)
+        .map_err(|e| CliError::Input(one_line(&e)))?;
+    crate::montecarlo::write(&a.out, &r)?;
+    println!("{}", crate::montecarlo::markdown(&r));
+    println!(
+        "{} runs in {:.1} s; results in {}",
+        a.runs,
+        t.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
 }
 
 fn landmarks(a: &LandmarksArgs) -> Result<(), CliError> {
@@ -577,7 +623,9 @@ pub fn summary_table(r: &Report) -> String {
             e.odometry.rms_heading.to_degrees(),
             e.odometry.final_position
         )),
-        None => s.push_str(&format!("{name:<22} (no ground truth in the run's frame)\n")),
+        None => s.push_str(&format!(
+            "{name:<22} (no ground truth in the run's frame)\n"
+        )),
     };
     if let Some(m) = &r.monocular {
         row("monocular EIF", &m.evaluation);
