@@ -37,15 +37,52 @@ impl Rng {
         x.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
     fn below(&mut self, n: usize) -> usize {
-        if n == 0 { 0 } else { (self.next() % n as u64) as usize }
+        if n == 0 {
+            0
+        } else {
+            (self.next() % n as u64) as usize
+        }
     }
 }
 
 const TOKENS: &[&[u8]] = &[
-    b"nan", b"NaN", b"inf", b"-inf", b"1e308", b"-1e308", b"1e-320", b"0", b"-0", b"-1",
-    b"4294967296", b"18446744073709551616", b"9999999999", b"\n", b"\r\n", b" ", b",", b"#",
-    b"{", b"}", b"[", b"]", b"\"", b":", b"null", b"true", b"FLASER", b"ROBOTLASER1",
-    b"ODOM", b"PARAM", b"RAWLASER1", b"1.5", b"3.14159", b"-2", b"1000000", b"\x00", b"\xff",
+    b"nan",
+    b"NaN",
+    b"inf",
+    b"-inf",
+    b"1e308",
+    b"-1e308",
+    b"1e-320",
+    b"0",
+    b"-0",
+    b"-1",
+    b"4294967296",
+    b"18446744073709551616",
+    b"9999999999",
+    b"\n",
+    b"\r\n",
+    b" ",
+    b",",
+    b"#",
+    b"{",
+    b"}",
+    b"[",
+    b"]",
+    b"\"",
+    b":",
+    b"null",
+    b"true",
+    b"FLASER",
+    b"ROBOTLASER1",
+    b"ODOM",
+    b"PARAM",
+    b"RAWLASER1",
+    b"1.5",
+    b"3.14159",
+    b"-2",
+    b"1000000",
+    b"\x00",
+    b"\xff",
 ];
 
 fn mutate(rng: &mut Rng, input: &mut Vec<u8>, corpus: &[Vec<u8>]) {
@@ -192,7 +229,11 @@ const DATASET_FILES: [&str; 6] = [
 fn fuzz_dataset(data: &[u8]) {
     use cps_dataset as d;
     let parts = split_sections(data);
-    let text = |i: usize| parts.get(i).map(|s| String::from_utf8_lossy(s).into_owned());
+    let text = |i: usize| {
+        parts
+            .get(i)
+            .map(|s| String::from_utf8_lossy(s).into_owned())
+    };
     let p = Path::new("fuzz");
     if let Some(t) = text(0) {
         let _ = serde_json::from_str::<d::Manifest>(&t);
@@ -336,10 +377,22 @@ fn seeds(target: &str) -> Vec<Vec<u8>> {
     let data = Path::new(DATA);
     match target {
         "carmen" => vec![
-            head_lines(&read_maybe_gz(&data.join("carmen/mit-csail-first200.clf.gz")), 40),
-            head_lines(&read_maybe_gz(&data.join("carmen/csail-corrected-first30.log.gz")), 20),
-            head_lines(&read_maybe_gz(&data.join("laser/intel-corrected-first200.log.gz")), 20),
-            head_lines(&read_maybe_gz(&data.join("laser/mit-csail-first300.clf.gz")), 30),
+            head_lines(
+                &read_maybe_gz(&data.join("carmen/mit-csail-first200.clf.gz")),
+                40,
+            ),
+            head_lines(
+                &read_maybe_gz(&data.join("carmen/csail-corrected-first30.log.gz")),
+                20,
+            ),
+            head_lines(
+                &read_maybe_gz(&data.join("laser/intel-corrected-first200.log.gz")),
+                20,
+            ),
+            head_lines(
+                &read_maybe_gz(&data.join("laser/mit-csail-first300.clf.gz")),
+                30,
+            ),
         ],
         "mrclam" => {
             let dir = data.join("mrclam");
@@ -394,7 +447,10 @@ fn seeds(target: &str) -> Vec<Vec<u8>> {
                     }
                 }
             }
-            out.push(std::fs::read(data.join("calibration/tsai/willson-v3.0b3/encccpcc.dat")).unwrap_or_default());
+            out.push(
+                std::fs::read(data.join("calibration/tsai/willson-v3.0b3/encccpcc.dat"))
+                    .unwrap_or_default(),
+            );
             out
         }
         "image" => image_seeds(),
@@ -431,7 +487,12 @@ fn image_seeds() -> Vec<Vec<u8>> {
         imgs.push(img.resize(160, 120, image::imageops::FilterType::Triangle));
     }
     for img in &imgs {
-        for fmt in [ImageFormat::Png, ImageFormat::Jpeg, ImageFormat::Pnm, ImageFormat::Tiff] {
+        for fmt in [
+            ImageFormat::Png,
+            ImageFormat::Jpeg,
+            ImageFormat::Pnm,
+            ImageFormat::Tiff,
+        ] {
             let mut buf = Cursor::new(Vec::new());
             let res = if fmt == ImageFormat::Jpeg || fmt == ImageFormat::Pnm {
                 DynamicImage::ImageLuma8(img.to_luma8()).write_to(&mut buf, fmt)
@@ -480,13 +541,18 @@ fn install_hook() {
 fn run_one(f: Target, input: &[u8]) -> Option<String> {
     match panic::catch_unwind(AssertUnwindSafe(|| f(input))) {
         Ok(()) => None,
-        Err(_) => Some(LAST_PANIC.with(|p| p.borrow_mut().take()).unwrap_or_default()),
+        Err(_) => Some(
+            LAST_PANIC
+                .with(|p| p.borrow_mut().take())
+                .unwrap_or_default(),
+        ),
     }
 }
 
 fn fnv(data: &[u8]) -> u64 {
-    data.iter()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    data.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 struct Outcome {
