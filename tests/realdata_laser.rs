@@ -36,7 +36,7 @@ fn subset() -> Dataset {
 fn mit_subset_beats_odometry_and_meets_the_scaled_goals() {
     let ds = subset();
     let t = Instant::now();
-    let r = laser_ekf::run(&ds, &LaserEkfOptions::default()).unwrap();
+    let r = laser_ekf::run(&ds, &LaserEkfOptions::real_log()).unwrap();
     let seconds = t.elapsed().as_secs_f64();
     assert_eq!(r.estimates.len(), 200);
     assert!(
@@ -70,7 +70,7 @@ fn report_files_are_written() {
     let mut ds = subset();
     // Keep the test quick: the first 100 scans (16 references).
     ds.trajectory.truncate(100);
-    let r = laser_ekf::run(&ds, &LaserEkfOptions::default()).unwrap();
+    let r = laser_ekf::run(&ds, &LaserEkfOptions::real_log()).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let s = laser_realdata_report(&ds, &r, 1.0, dir.path()).unwrap();
     for f in [
@@ -105,7 +105,7 @@ fn full_log() {
     )
     .unwrap();
     let t = Instant::now();
-    let r = laser_ekf::run(&ds, &LaserEkfOptions::default()).unwrap();
+    let r = laser_ekf::run(&ds, &LaserEkfOptions::real_log()).unwrap();
     let seconds = t.elapsed().as_secs_f64();
     let out = std::env::var("CPS_REALDATA_OUT").unwrap_or_else(|_| "target/realdata".into());
     let s = laser_realdata_report(&ds, &r, seconds, Path::new(&out)).unwrap();

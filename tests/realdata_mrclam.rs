@@ -51,7 +51,10 @@ fn run(mode: LandmarkMode, association: LandmarkAssociation) -> (f64, Trajectory
 #[test]
 fn bearing_only_known_association() {
     let (wrong, ev) = run(LandmarkMode::BearingOnly, LandmarkAssociation::Known);
-    assert!(wrong.abs() < f64::EPSILON, "wrong pairings with known association: {wrong}");
+    assert!(
+        wrong.abs() < f64::EPSILON,
+        "wrong pairings with known association: {wrong}"
+    );
     assert!(
         ev.estimate.rms_position <= 0.12,
         "{}",

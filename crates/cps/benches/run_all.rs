@@ -5,10 +5,10 @@
 
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
-use criterion::{Criterion, criterion_group, criterion_main};
 use cps::experiments::laser_ekf::{self, LaserEkfOptions};
 use cps::experiments::monocular_eif::{self, MonocularEifOptions};
 use cps::report::{LaserReport, MonocularReport, Report, write_report};
+use criterion::{Criterion, criterion_group, criterion_main};
 
 fn bench(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("cps-bench-{}", std::process::id()));

@@ -291,7 +291,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::LaserEkf(a)) => {
             let dir = dataset_dir(&a.dataset)?;
             let ds = load(&dir)?;
-            let mut opts = LaserEkfOptions::default();
+            let mut opts = LaserEkfOptions::for_dataset(&ds);
             if let Some(s) = a.association {
                 opts.association = s;
             }
@@ -485,7 +485,7 @@ fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
         Some(run_monocular(&ds, &dir, &MonocularEifOptions::default())?)
     };
     let laser = if ds.manifest.laser.is_some() && !ds.scans.is_empty() {
-        Some(run_laser(&ds, &LaserEkfOptions::default())?)
+        Some(run_laser(&ds, &LaserEkfOptions::for_dataset(&ds))?)
     } else {
         None
     };
@@ -508,7 +508,7 @@ fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
         comparison.extend(ComparisonRow::laser(l));
         let opts = LaserEkfOptions {
             association: Association::NearestNeighbour,
-            ..LaserEkfOptions::default()
+            ..LaserEkfOptions::for_dataset(&ds)
         };
         if let Ok(r) = laser_ekf::run(&ds, &opts) {
             comparison.extend(ComparisonRow::laser(&LaserReport::new(r, &ds, 0.0)));

@@ -61,13 +61,19 @@ pub struct LaserEkfOptions {
     /// Largest plausible turn rate (rad/s), as `max_speed` (the MIT log's 85° jump).
     pub max_turn_rate: f64,
     /// Odometry lag: σ of the increment's error added as this fraction of the increment
-    /// (translation and rotation; 0.1 s lag at 4.7 scans/s ≈ 0.5).
+    /// (translation and rotation; 0.1 s lag at 4.7 scans/s ≈ 0.5). Default 0 (a dataset
+    /// whose odometry is synchronous, as the simulator's); [`LaserEkfOptions::real_log`]
+    /// sets 0.5.
     pub lag_fraction: f64,
     /// σ (m) added to a replaced increment's translation.
     pub replaced_sigma_translation: f64,
     /// σ (rad) added to a replaced increment's rotation.
     pub replaced_sigma_rotation: f64,
     /// Correct the prediction with a quick scan-to-map alignment before the EKF update.
+    /// Default `false`; [`LaserEkfOptions::real_log`] turns it on. On the simulated lab it
+    /// hurts (over 8 seeds RMS 0.5–1 cm without it and 3–16 cm with it, with the lag
+    /// widening): the aligned prediction is treated as if it were the odometric one, so its
+    /// error is correlated with the update that follows.
     pub align: bool,
     /// Gauss–Newton iterations of the alignment.
     pub align_iterations: usize,
@@ -91,6 +97,28 @@ pub struct LaserEkfOptions {
     pub candidate_angle: f64,
 }
 
+impl LaserEkfOptions {
+    /// The options for a real log with odometry glitches and lag (the MIT CSAIL CARMEN log):
+    /// the lag widening of the odometry covariance and the scan-to-map alignment on.
+    pub fn real_log() -> Self {
+        Self {
+            lag_fraction: 0.5,
+            align: true,
+            ..Self::default()
+        }
+    }
+
+    /// The default options for the dataset: [`LaserEkfOptions::real_log`] for an imported
+    /// CARMEN log, [`LaserEkfOptions::default`] otherwise.
+    pub fn for_dataset(ds: &Dataset) -> Self {
+        if ds.manifest.source.kind == cps_dataset::SourceKind::Carmen {
+            Self::real_log()
+        } else {
+            Self::default()
+        }
+    }
+}
+
 impl Default for LaserEkfOptions {
     fn default() -> Self {
         Self {
@@ -106,10 +134,10 @@ impl Default for LaserEkfOptions {
             segmentation: SegmentationOptions::default(),
             max_speed: 2.0,
             max_turn_rate: 2.0,
-            lag_fraction: 0.5,
+            lag_fraction: 0.0,
             replaced_sigma_translation: 0.2,
             replaced_sigma_rotation: 0.3,
-            align: true,
+            align: false,
             align_iterations: 8,
             align_max_distance: 0.2,
             align_huber: 0.05,
