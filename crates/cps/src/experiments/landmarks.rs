@@ -37,7 +37,7 @@ use cps_spmodel::{EntityKind, Location, UncertainLocation};
 use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
-use super::{ExperimentError, odometry_covariance};
+use super::{ExperimentError, odometry_covariance, step_err, to_dyn};
 use crate::eval::{StepEstimate, robot_covariance_world};
 
 /// What a sighting contributes.
@@ -227,13 +227,6 @@ pub struct MappingResult {
     pub rms_error_unaligned: f64,
 }
 
-fn step_err(step: usize) -> impl Fn(&dyn std::fmt::Display) -> ExperimentError {
-    move |e| ExperimentError::Step {
-        step,
-        message: e.to_string(),
-    }
-}
-
 fn missing(ds: &Dataset, what: &str) -> ExperimentError {
     ExperimentError::MissingData {
         dataset: ds.manifest.name.clone(),
@@ -346,10 +339,6 @@ fn increment(ds: &Dataset, k: usize, opts: &LandmarkOptions) -> (Location, Matri
         u,
         odometry_covariance(&u, &noise) * opts.odometry_noise_scale,
     )
-}
-
-fn to_dyn(m: &Matrix3<f64>) -> DMatrix<f64> {
-    DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
 }
 
 fn check_options(ds: &Dataset, opts: &LandmarkOptions) -> Result<(), ExperimentError> {

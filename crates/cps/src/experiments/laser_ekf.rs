@@ -18,13 +18,14 @@ use cps_association::{
 };
 use cps_dataset::Dataset;
 use cps_filters::{ObservedEntity, PairingObs, SpMap};
-use cps_laser::{NoiseModel, Scan, SegmentationOptions, Segmenter};
+use cps_laser::{Scan, SegmentationOptions, Segmenter};
 use cps_spmodel::{Location, Segment, normalize_angle};
 use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{
     Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
+    step_err,
 };
 use crate::eval::{StepEstimate, robot_covariance_world};
 
@@ -247,20 +248,7 @@ pub fn scan_of(ds: &Dataset, k: usize) -> Result<Option<Scan>, ExperimentError> 
     let Some(rec) = ds.scan(k) else {
         return Ok(None);
     };
-    Ok(Some(
-        Scan::uniform(
-            sensor.first_angle,
-            sensor.angle_increment,
-            rec.ranges.clone(),
-        )
-        .with_sensor(sensor.x_rs)
-        .with_range_limits(sensor.min_range, sensor.max_range)
-        .with_noise(NoiseModel {
-            sigma_range: sensor.range_sigma,
-            sigma_range_per_m: 0.0,
-            sigma_bearing: sensor.angle_sigma,
-        }),
-    ))
+    Ok(Some(rec.to_scan(sensor)))
 }
 
 /// The segment with the covariance floors of the options added.
@@ -271,13 +259,6 @@ fn with_floor(s: &Segment, opts: &LaserEkfOptions) -> Segment {
         s.edge.cov[(1, 1)] += opts.sigma_phi_floor * opts.sigma_phi_floor;
     }
     s
-}
-
-fn step_err(step: usize) -> impl Fn(&dyn std::fmt::Display) -> ExperimentError {
-    move |e| ExperimentError::Step {
-        step,
-        message: e.to_string(),
-    }
 }
 
 /// Runs the laser SPmap experiment on a dataset.

@@ -143,3 +143,16 @@ pub(crate) fn initial_location(ds: &Dataset) -> (Location, Matrix3<f64>) {
     let c = Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-6, 1e-6, 1e-7));
     (x0, c)
 }
+
+/// The error of step `step` with a message (the experiments' one way to report a failing step).
+pub(crate) fn step_err(step: usize) -> impl Fn(&dyn std::fmt::Display) -> ExperimentError {
+    move |e| ExperimentError::Step {
+        step,
+        message: e.to_string(),
+    }
+}
+
+/// A 3 × 3 robot covariance as the dynamic matrix the association crate takes.
+pub(crate) fn to_dyn(m: &Matrix3<f64>) -> nalgebra::DMatrix<f64> {
+    nalgebra::DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
+}

@@ -24,10 +24,10 @@ use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
 use cps_spmodel::{Location, UncertainLocation};
 use cps_vision::camera::Camera;
 use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
-use nalgebra::{DMatrix, Vector2};
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use super::{Association, ExperimentError, initial_location, odometry_increment};
+use super::{Association, ExperimentError, initial_location, odometry_increment, step_err, to_dyn};
 use crate::eval::{StepEstimate, robot_covariance_world};
 
 /// Options of the monocular experiment.
@@ -140,10 +140,11 @@ pub struct MonocularEifResult {
 }
 
 /// The 2D location of a camera on the robot: the optical centre projected on the floor plane
-/// and the heading of the optical axis. The camera's "world" frame is the robot frame
-/// (x forward, y left, z up), as the dataset format defines it.
+/// and the heading of the optical axis, in metres. The camera's "world" frame is the robot
+/// frame (x forward, y left, z up) in millimetres, as [`CameraSensor::vision_camera`] builds
+/// it from the dataset.
 pub fn camera_on_robot(camera: &Camera) -> Location {
-    let c = camera.center_in_world();
+    let c = camera.center_in_world() / 1000.0;
     let r = camera.r;
     // Optical axis (camera z) in the robot frame: Rᵀ (0, 0, 1) = third row of R.
     let z = nalgebra::Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
@@ -176,27 +177,6 @@ pub fn choose_camera<'a>(
         .iter()
         .find(|c| c.name == "central" || c.name == "center")
         .unwrap_or(&cams[cams.len() / 2]))
-}
-
-/// The vision crate's camera model of a dataset camera (the dataset stores Tsai's
-/// parameters with the same names; `Ncx = Nfx` so that `d'x = dx`).
-///
-/// # Errors
-/// The camera's validation errors (NaN or non-positive parameters).
-pub fn vision_camera(sensor: &CameraSensor) -> cps_vision::Result<Camera> {
-    let m = &sensor.model;
-    let n = f64::from(sensor.width.max(1));
-    let constants = cps_vision::camera::SensorConstants::new(n, n, m.dx, m.dy, m.cx, m.cy, m.sx)?;
-    let r = nalgebra::Matrix3::from_fn(|i, j| m.rotation[i][j]);
-    let t = nalgebra::Vector3::from(m.translation);
-    Camera::new(constants, m.f, m.kappa1, r, t)
-}
-
-fn step_err(step: usize) -> impl Fn(&dyn std::fmt::Display) -> ExperimentError {
-    move |e| ExperimentError::Step {
-        step,
-        message: e.to_string(),
-    }
 }
 
 /// Loads an image as 8-bit grey.
@@ -245,7 +225,7 @@ pub fn run_with_progress(
         });
     }
     let sensor = choose_camera(ds, opts.camera.as_deref())?;
-    let camera = vision_camera(sensor).map_err(|e| step_err(0)(&e))?;
+    let camera = sensor.vision_camera().map_err(|e| step_err(0)(&e))?;
     let x_rc = camera_on_robot(&camera);
     let gate = ChiSquareGate::new(opts.alpha).map_err(|e| step_err(0)(&e))?;
     let mut detector = EdgeDetector::new(opts.edges.clone()).map_err(|e| step_err(0)(&e))?;
@@ -479,8 +459,4 @@ fn segments_cross(p: &Vector2<f64>, q: &Vector2<f64>, a: &Vector2<f64>, b: &Vect
     let d3 = cross(p, q, a);
     let d4 = cross(p, q, b);
     d1 * d2 < 0.0 && d3 * d4 < 0.0
-}
-
-fn to_dyn(m: &nalgebra::Matrix3<f64>) -> DMatrix<f64> {
-    DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
 }
