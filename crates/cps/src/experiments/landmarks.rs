@@ -37,7 +37,7 @@ use cps_spmodel::{EntityKind, Location, UncertainLocation};
 use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
-use super::{ExperimentError, odometry_covariance, step_err, to_dyn};
+use super::{ExperimentError, odometry_covariance, odometry_noise, step_err, to_dyn};
 use crate::eval::{StepEstimate, robot_covariance_world};
 
 /// What a sighting contributes.
@@ -324,20 +324,9 @@ fn increment(ds: &Dataset, k: usize, opts: &LandmarkOptions) -> (Location, Matri
     let a = odometry_at(ds, ds.trajectory[k - 1].time - opts.odometry_lag);
     let b = odometry_at(ds, ds.trajectory[k].time - opts.odometry_lag);
     let u = a.relative(&b);
-    let noise = ds
-        .manifest
-        .odometry
-        .clone()
-        .unwrap_or(cps_dataset::OdometryNoise {
-            translation_per_metre: 0.05,
-            translation_floor: 0.002,
-            rotation_per_radian: 0.02,
-            rotation_per_metre: 0.01,
-            rotation_floor: 0.001,
-        });
     (
         u,
-        odometry_covariance(&u, &noise) * opts.odometry_noise_scale,
+        odometry_covariance(&u, &odometry_noise(ds)) * opts.odometry_noise_scale,
     )
 }
 

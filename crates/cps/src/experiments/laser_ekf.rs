@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{
     Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
-    step_err,
+    odometry_noise, step_err,
 };
 use crate::eval::{StepEstimate, robot_covariance_world};
 
@@ -301,7 +301,7 @@ fn robust_increment(
         q + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr))
     };
     if jump || (zero && moving) {
-        let (_, qp) = ((), odometry_covariance(previous, &default_noise(ds)));
+        let qp = odometry_covariance(previous, &odometry_noise(ds));
         let st = opts.replaced_sigma_translation;
         let sr = opts.replaced_sigma_rotation;
         let q =
@@ -310,19 +310,6 @@ fn robust_increment(
     } else {
         (u, lag(&u, q), Increment::Odometry)
     }
-}
-
-fn default_noise(ds: &Dataset) -> cps_dataset::OdometryNoise {
-    ds.manifest
-        .odometry
-        .clone()
-        .unwrap_or(cps_dataset::OdometryNoise {
-            translation_per_metre: 0.05,
-            translation_floor: 0.002,
-            rotation_per_radian: 0.02,
-            rotation_per_metre: 0.01,
-            rotation_floor: 0.001,
-        })
 }
 
 /// A map segment prepared for the point-to-segment alignment: an endpoint, the unit

@@ -83,8 +83,13 @@ pub fn odometry_increment(ds: &Dataset, k: usize) -> (Location, Matrix3<f64>) {
     let a = ds.trajectory[k - 1].odometry;
     let b = ds.trajectory[k].odometry;
     let u = a.relative(&b);
-    let noise = ds
-        .manifest
+    (u, odometry_covariance(&u, &odometry_noise(ds)))
+}
+
+/// The dataset's odometry error coefficients, or 5 % of the distance and 2 % of the angle
+/// when the manifest has none.
+pub fn odometry_noise(ds: &Dataset) -> cps_dataset::OdometryNoise {
+    ds.manifest
         .odometry
         .clone()
         .unwrap_or(cps_dataset::OdometryNoise {
@@ -93,8 +98,7 @@ pub fn odometry_increment(ds: &Dataset, k: usize) -> (Location, Matrix3<f64>) {
             rotation_per_radian: 0.02,
             rotation_per_metre: 0.01,
             rotation_floor: 0.001,
-        });
-    (u, odometry_covariance(&u, &noise))
+        })
 }
 
 /// The covariance of an odometric increment under the rotate–translate–rotate model (see
