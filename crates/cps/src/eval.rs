@@ -26,6 +26,17 @@ pub struct StepEstimate {
     pub odometry: Location,
 }
 
+/// The normalised innovation squared (NIS) of one step's update: `ν̂ᵀ S⁻¹ ν̂` of the stacked
+/// innovation of all the pairings fused at the step, χ²(`dof`) if the filter is consistent and
+/// the pairings right (Bar-Shalom, Li, Kirubarajan 2001, §5.4.2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Innovation {
+    /// `ν̂ᵀ S⁻¹ ν̂`.
+    pub nis: f64,
+    /// Dimension of the stacked innovation (degrees of freedom).
+    pub dof: usize,
+}
+
 /// The world-frame covariance of a robot location whose perturbation (in the robot frame)
 /// has covariance `c_r`: `J2⊕{x̂, 0} C_R J2⊕{x̂, 0}ᵀ`.
 pub fn robot_covariance_world(x_wr: &Location, c_r: &Matrix3<f64>) -> Matrix3<f64> {

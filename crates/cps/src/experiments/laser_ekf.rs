@@ -27,7 +27,7 @@ use super::{
     Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
     odometry_noise, step_err,
 };
-use crate::eval::{StepEstimate, robot_covariance_world};
+use crate::eval::{Innovation, StepEstimate, robot_covariance_world};
 
 /// Options of the laser experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -173,6 +173,8 @@ pub struct LaserStep {
     pub pre_gated: usize,
     /// Individually compatible pairs.
     pub compatible: usize,
+    /// The joint NIS of the step's update (`None` when nothing was fused).
+    pub innovation: Option<Innovation>,
 }
 
 /// The result of the laser experiment.
@@ -482,6 +484,7 @@ pub fn run_with_progress(
             tested: 0,
             pre_gated: 0,
             compatible: 0,
+            innovation: None,
         };
         if let Some(scan) = &scan {
             let feats = segmenter.segment(scan).map_err(|e| err(&e))?;
@@ -595,7 +598,11 @@ pub fn run_with_progress(
             }
             record.paired = obs.len();
             if !obs.is_empty() {
-                map.update(&obs).map_err(|e| err(&e))?;
+                let rep = map.update(&obs).map_err(|e| err(&e))?;
+                record.innovation = Some(Innovation {
+                    nis: rep.mahalanobis2,
+                    dof: rep.dim,
+                });
                 for o in &obs {
                     if let Some(t) = tracks.get_mut(o.feature) {
                         t.1 += 1;
