@@ -4,8 +4,9 @@
 //! **Localization** ([`run_localization`], paper §3 with MRCLAM's landmarks as the a priori
 //! map's vertical edges): per step k
 //! 1. prediction `x_WR ← x_WR ⊕ u_k` with the odometric increment, read `lag` seconds
-//!    earlier than the step (the odometry's time stamps lead Vicon's by ≈ 0.2 s), and the
-//!    rotate–translate–rotate covariance ([`super::odometry_covariance`]);
+//!    earlier than the step (the odometry's time stamps lead Vicon's by ≈ 0.2 s),
+//!    corrected and with the covariance of a calibrated random-walk model
+//!    ([`OdometryModel`], fitted against the ground truth of a calibration interval);
 //! 2. every sighting becomes an entity in the robot frame: bearing-only, a *ray* — an edge
 //!    at the sensor origin `x_RS ⊕ (0, 0, θ)` with `C = diag(ε, σ_θ²)` (the range dropped,
 //!    as the paper's monocular edges); range–bearing, a *point* `x_RS ⊕ r (cos θ, sin θ)`
@@ -14,6 +15,9 @@
 //!    the cps-association strategies (unique candidate in rounds, nearest neighbour, JCBB)
 //!    on the Mahalanobis distance of the ray–point (`f = y_EP = 0`) or point–point
 //!    (`f = x_EP = 0`) pairings, with the barcodes used only to count wrong pairings;
+//!    A pairing is fused only if no rival hypothesis with as many pairings is jointly
+//!    compatible at a wider gate (`unambiguous_pairs`: the paper's unique-candidate rule
+//!    applied to the joint hypothesis of a burst of sightings taken at one time);
 //! 4. the iterated EIF update ([`cps_filters::RobotEif`]).
 //!
 //! **Map building** ([`run_mapping`], paper §4's SPmap with points instead of segments):
@@ -33,11 +37,11 @@ use cps_association::{
 };
 use cps_dataset::{Dataset, RangeBearing};
 use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, PairingObs, RobotEif, SpMap};
-use cps_spmodel::{EntityKind, Location, UncertainLocation};
+use cps_spmodel::{EntityKind, Location, UncertainLocation, normalize_angle};
 use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
-use super::{ExperimentError, odometry_covariance, odometry_noise, step_err, to_dyn};
+use super::{ExperimentError, step_err, to_dyn};
 use crate::eval::{StepEstimate, robot_covariance_world};
 
 /// What a sighting contributes.
@@ -82,20 +86,24 @@ pub struct LandmarkOptions {
     pub association: LandmarkAssociation,
     /// Significance level α of the χ² gate (0 < α < 1). Default 0.01.
     pub alpha: f64,
-    /// σ of a bearing (rad); `None` takes the manifest's. Default `None`.
+    /// σ of a bearing (rad); `None` takes the manifest's. Default 0.01 rad: MRCLAM's
+    /// robust residual σ is 0.0066 rad, but the landmarks carry bearing biases of up to
+    /// 0.007 rad and the sightings of a burst (4 Hz) have correlated errors; with the
+    /// manifest's 0.007 the known-association NEES on the whole robot-3 log is 6.1, with
+    /// 0.01 it is 4.1 (RMS unchanged).
     pub bearing_sigma: Option<f64>,
     /// σ of a range (m); `None` takes the manifest's. Default `None`.
     pub range_sigma: Option<f64>,
     /// A range σ proportional to the range (fraction, ≥ 0), added in quadrature to
     /// `range_sigma`: MRCLAM's ranges carry per-landmark biases up to 4 %. Default 0.03.
     pub range_sigma_per_metre: f64,
-    /// Time by which the odometry's stamps lead the truth and the sightings (s): the
-    /// increment of step k is read at `t_k − lag`. Default 0.2 s (MRCLAM).
-    pub odometry_lag: f64,
-    /// Factor on the odometry covariance (≥ 0). Default 60 (σ × 7.7): with the 5 % / 2 %
-    /// rotate–translate–rotate defaults MRCLAM's odometry is far worse than modelled (wheel
-    /// slip on turns); on the 200 s subset the mean NEES with known association is 74 at 1,
-    /// 7.4 at 10, 3.7 at 30, 2.85 at 60 (the 95 % bounds are 2.8–3.2).
+    /// The odometry model (lag, systematic correction, noise). Default: calibrated on the
+    /// first 200 s of MRCLAM dataset 6, robot 3 ([`OdometryModel`]).
+    pub odometry: OdometryModel,
+    /// Factor on the odometry covariance (≥ 0). Default 2: the fitted variances grow with
+    /// the fitting window (correlated errors), and the sighting gaps (up to 55 s) are longer
+    /// than the 10 s windows of the fit; with 1 the known-association NEES on the whole
+    /// robot-3 log is 8.7, with 2 it is 4.1.
     pub odometry_noise_scale: f64,
     /// Landmarks farther than this from the sensor (m) are not candidates. Default 8 m.
     pub max_range: f64,
@@ -105,11 +113,19 @@ pub struct LandmarkOptions {
     /// Map building: a sighting compatible with no feature at this (wider) significance
     /// starts a new feature. Default 1e-4.
     pub new_feature_alpha: f64,
-    /// With [`LandmarkAssociation::Known`], drop the pairings that fail the χ² gate on
-    /// their own (range and bearing outliers). Default `false`: on the whole robot-3 log
-    /// the estimate once drifts beyond its gate during a long gap between sightings and the
-    /// gated filter then rejects every later sighting (2.65 m RMS instead of 0.17 m).
-    pub gate_known: bool,
+    /// With [`LandmarkAssociation::Known`], drop the pairings that fail a χ² gate of this
+    /// significance on their own: misread barcodes (a landmark across the arena) and gross
+    /// outliers (≈ 2 % of MRCLAM's bearings lie beyond 5σ). `None` fuses every pairing.
+    /// Default `Some(1e-6)`: a gate at the association's α (0.01) locks the filter out
+    /// after a drift during a long gap between sightings.
+    pub known_gate_alpha: Option<f64>,
+    /// Refuse ambiguous pairings (JCBB and nearest neighbour, localization and map
+    /// building): a pairing is fused only if every rival hypothesis with as many pairings,
+    /// jointly compatible at this wider significance, shares it. `None` fuses the
+    /// strategy's hypothesis as it is. Default `Some(1e-3)`.
+    pub ambiguity_alpha: Option<f64>,
+    /// Node budget of the rival enumeration (beyond it nothing is fused). Default 20 000.
+    pub ambiguity_max_nodes: usize,
     /// Iterated EIF options.
     pub iterated: IteratedOptions,
 }
@@ -120,15 +136,17 @@ impl Default for LandmarkOptions {
             mode: LandmarkMode::BearingOnly,
             association: LandmarkAssociation::Jcbb,
             alpha: 0.01,
-            bearing_sigma: None,
+            bearing_sigma: Some(0.01),
             range_sigma: None,
             range_sigma_per_metre: 0.03,
-            odometry_lag: 0.2,
-            odometry_noise_scale: 60.0,
+            odometry: OdometryModel::default(),
+            odometry_noise_scale: 2.0,
             max_range: 8.0,
             half_fov: 0.65,
             new_feature_alpha: 1e-4,
-            gate_known: false,
+            known_gate_alpha: Some(1e-6),
+            ambiguity_alpha: Some(1e-3),
+            ambiguity_max_nodes: 20_000,
             iterated: IteratedOptions {
                 max_iterations: 30,
                 tolerance: 1e-6,
@@ -319,15 +337,330 @@ fn odometry_at(ds: &Dataset, t: f64) -> Location {
         .compose(&Location::new(w * d.x, w * d.y, w * d.phi))
 }
 
-/// The increment of step k (odometry read `lag` earlier) and its covariance.
+/// The increment of step k (odometry read `lag` earlier, corrected) and its covariance.
 fn increment(ds: &Dataset, k: usize, opts: &LandmarkOptions) -> (Location, Matrix3<f64>) {
-    let a = odometry_at(ds, ds.trajectory[k - 1].time - opts.odometry_lag);
-    let b = odometry_at(ds, ds.trajectory[k].time - opts.odometry_lag);
-    let u = a.relative(&b);
-    (
-        u,
-        odometry_covariance(&u, &odometry_noise(ds)) * opts.odometry_noise_scale,
-    )
+    let m = &opts.odometry;
+    let a = odometry_at(ds, ds.trajectory[k - 1].time - m.lag);
+    let b = odometry_at(ds, ds.trajectory[k].time - m.lag);
+    let dt = ds.trajectory[k].time - ds.trajectory[k - 1].time;
+    let (u, q) = m.increment(&a.relative(&b), dt);
+    (u, q * opts.odometry_noise_scale)
+}
+
+/// A calibrated odometry model for MRCLAM-like wheel odometry: the systematic errors
+/// corrected, the random ones as variances that grow with the distance driven, the angle
+/// turned and the time elapsed (a random walk, so that the covariance of an interval does
+/// not depend on how finely it is cut into steps — a σ proportional to the increment, as in
+/// the rotate–translate–rotate model, shrinks with finer steps).
+///
+/// For a raw odometric increment over `Δt` (read `lag` earlier) with signed distance `d`
+/// (chord, negative backwards) and rotation `Δφ`:
+/// `Δφ' = w_scale·Δφ + w_per_metre·d + w_bias·Δt`, `d' = v_scale·d`, the chord turned by
+/// `(Δφ' − Δφ)/2`; covariance in the frame at the start, along/across the chord:
+/// `σ_a² = var_along_per_metre·|d'| + var_xy_per_second·Δt`,
+/// `σ_c² = var_across_per_metre·|d'| + var_xy_per_second·Δt`,
+/// `σ_φ² = var_phi_per_radian·|Δφ'| + var_phi_per_metre·|d'| + var_phi_per_second·Δt`,
+/// then expressed as the perturbation of the new robot frame.
+///
+/// [`OdometryModel::fit`] estimates every coefficient from an interval with ground truth by
+/// least squares over windows (systematic part: `Δφ_truth` on the odometry's rotation,
+/// distance and time, and the forward distances; random part: the squared residuals of the
+/// corrected odometry on `|Δφ'|`, `|d'|`, `Δt`, non-negative). The default is the fit on
+/// the first 200 s of MRCLAM dataset 6, robot 3 (the subset in `data/mrclam`), windows of
+/// 10 s, lag 0.2 s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdometryModel {
+    /// Time by which the odometry's stamps lead the truth and the sightings (s): the
+    /// increment of step k is read at `t_k − lag`. MRCLAM: 0.2 s (the heading residual over
+    /// 1 s windows is smallest there: 0.035 rad at 0, 0.023 rad at 0.2 s).
+    pub lag: f64,
+    /// Factor on the forward distance (> 0).
+    pub v_scale: f64,
+    /// Factor on the rotation (> 0).
+    pub w_scale: f64,
+    /// Rotation per metre driven forward (rad/m), e.g. unequal wheel diameters.
+    pub w_per_metre: f64,
+    /// Rotation per second (rad/s), a gyro-like bias.
+    pub w_bias: f64,
+    /// Variance along the chord per metre driven (m²/m).
+    pub var_along_per_metre: f64,
+    /// Variance across the chord per metre driven (m²/m).
+    pub var_across_per_metre: f64,
+    /// Variance of the position per second (m²/s), both axes.
+    pub var_xy_per_second: f64,
+    /// Heading variance per radian turned (rad²/rad).
+    pub var_phi_per_radian: f64,
+    /// Heading variance per metre driven (rad²/m).
+    pub var_phi_per_metre: f64,
+    /// Heading variance per second (rad²/s).
+    pub var_phi_per_second: f64,
+}
+
+impl Default for OdometryModel {
+    fn default() -> Self {
+        // Fitted by `OdometryModel::fit(&subset, 0.0, 200.0, 10.0, 0.2)` (see the tests).
+        Self {
+            lag: 0.2,
+            v_scale: 0.9662,
+            w_scale: 0.9587,
+            w_per_metre: -0.1679,
+            w_bias: 0.00967,
+            var_along_per_metre: 3.75e-3,
+            var_across_per_metre: 1.90e-3,
+            var_xy_per_second: 0.0,
+            var_phi_per_radian: 7.06e-4,
+            var_phi_per_metre: 2.68e-3,
+            var_phi_per_second: 6.66e-5,
+        }
+    }
+}
+
+impl OdometryModel {
+    /// No correction and no variance, with the given lag (the starting point of
+    /// [`OdometryModel::fit`]).
+    pub fn uncorrected(lag: f64) -> Self {
+        Self {
+            lag,
+            v_scale: 1.0,
+            w_scale: 1.0,
+            w_per_metre: 0.0,
+            w_bias: 0.0,
+            var_along_per_metre: 0.0,
+            var_across_per_metre: 0.0,
+            var_xy_per_second: 0.0,
+            var_phi_per_radian: 0.0,
+            var_phi_per_metre: 0.0,
+            var_phi_per_second: 0.0,
+        }
+    }
+
+    /// Signed chord length and chord direction of an increment (backwards: negative length,
+    /// the direction of the reversed chord).
+    fn chord(u: &Location) -> (f64, f64) {
+        let d = u.x.hypot(u.y);
+        if d < 1e-12 {
+            (0.0, 0.5 * u.phi)
+        } else if u.x >= 0.0 {
+            (d, u.y.atan2(u.x))
+        } else {
+            (-d, (-u.y).atan2(-u.x))
+        }
+    }
+
+    /// The time of an increment that counts for the per-second terms: `dt` while the
+    /// odometry moves, 0 when it reports no motion (standing still, or before the first
+    /// odometry sample).
+    fn moving_time(u: &Location, dt: f64) -> f64 {
+        if u.x.abs() + u.y.abs() + u.phi.abs() > 1e-9 {
+            dt.max(0.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// The systematic correction of a raw increment over `dt` seconds.
+    pub fn correct(&self, u: &Location, dt: f64) -> Location {
+        let dt = Self::moving_time(u, dt);
+        let (d, a) = Self::chord(u);
+        let phi = self.w_scale * u.phi + self.w_per_metre * d + self.w_bias * dt;
+        let a = a + 0.5 * (phi - u.phi);
+        let d = self.v_scale * d;
+        Location::new(d * a.cos(), d * a.sin(), phi)
+    }
+
+    /// The corrected increment and the covariance of its perturbation `d_u` in the new
+    /// robot frame (`u = û ⊕ d_u`), as the filters' `predict` takes it.
+    pub fn increment(&self, u: &Location, dt: f64) -> (Location, Matrix3<f64>) {
+        let c = self.correct(u, dt);
+        let (d, a) = Self::chord(&c);
+        let (d, dt) = (d.abs(), Self::moving_time(u, dt));
+        let va = self.var_along_per_metre * d + self.var_xy_per_second * dt;
+        let vc = self.var_across_per_metre * d + self.var_xy_per_second * dt;
+        let vp = self.var_phi_per_radian * c.phi.abs()
+            + self.var_phi_per_metre * d
+            + self.var_phi_per_second * dt;
+        // A floor keeps Q positive definite when standing still.
+        let (va, vc, vp) = (va.max(1e-12), vc.max(1e-12), vp.max(1e-12));
+        // Along/across the chord → the start frame → the end frame (a rotation by a − φ').
+        let (s, co) = (a - c.phi).sin_cos();
+        let r = Matrix2::new(co, -s, s, co);
+        let xy = r * Matrix2::new(va, 0.0, 0.0, vc) * r.transpose();
+        let mut q = Matrix3::zeros();
+        q.fixed_view_mut::<2, 2>(0, 0)
+            .copy_from(&((xy + xy.transpose()) * 0.5));
+        q[(2, 2)] = vp;
+        (c, q)
+    }
+
+    /// Fits the model on the steps with times in `[from, to]` (s) of a dataset with ground
+    /// truth, over consecutive windows of about `window` seconds, the odometry read `lag`
+    /// earlier. See the type's docs.
+    ///
+    /// # Errors
+    /// [`ExperimentError::MissingData`] with fewer than 10 windows with truth at both ends
+    /// or a singular least-squares problem.
+    pub fn fit(
+        ds: &Dataset,
+        from: f64,
+        to: f64,
+        window: f64,
+        lag: f64,
+    ) -> Result<Self, ExperimentError> {
+        let tr = &ds.trajectory;
+        // Windows: (first step, last step), both with truth.
+        let mut windows = Vec::new();
+        let mut k0 = tr.partition_point(|s| s.time < from);
+        while k0 < tr.len() && tr[k0].time <= to {
+            if tr[k0].truth.is_none() {
+                k0 += 1;
+                continue;
+            }
+            let mut k1 = k0 + 1;
+            while k1 < tr.len() && tr[k1].time < tr[k0].time + window {
+                k1 += 1;
+            }
+            if k1 >= tr.len() || tr[k1].time > to {
+                break;
+            }
+            if tr[k1].truth.is_some() {
+                windows.push((k0, k1));
+            }
+            k0 = k1;
+        }
+        if windows.len() < 10 {
+            return Err(missing(
+                ds,
+                "odometry fit: fewer than 10 windows with truth",
+            ));
+        }
+        let raw = |k: usize| {
+            let a = odometry_at(ds, tr[k - 1].time - lag);
+            let b = odometry_at(ds, tr[k].time - lag);
+            (a.relative(&b), tr[k].time - tr[k - 1].time)
+        };
+        let truth_rel = |k0: usize, k1: usize| match (tr[k0].truth, tr[k1].truth) {
+            (Some(a), Some(b)) => a.relative(&b),
+            _ => Location::identity(),
+        };
+        // Systematic heading: Δφ_truth ~ [ΣΔφ, Σd, Δt].
+        let mut rows = Vec::with_capacity(windows.len());
+        let mut target = Vec::with_capacity(windows.len());
+        for &(k0, k1) in &windows {
+            let mut f = [0.0; 3];
+            for k in k0 + 1..=k1 {
+                let (u, dt) = raw(k);
+                f[0] += u.phi;
+                f[1] += Self::chord(&u).0;
+                f[2] += Self::moving_time(&u, dt);
+            }
+            rows.push(f.to_vec());
+            target.push(truth_rel(k0, k1).phi);
+        }
+        let w = least_squares(&rows, &target, false)
+            .ok_or_else(|| missing(ds, "odometry fit: singular heading problem"))?;
+        let mut m = Self::uncorrected(lag);
+        m.w_scale = w[0];
+        m.w_per_metre = w[1];
+        m.w_bias = w[2];
+        // Forward scale: truth displacement on the heading-corrected odometry's.
+        let compose = |m: &Self, k0: usize, k1: usize| {
+            let mut x = Location::identity();
+            let (mut rot, mut dist, mut time) = (0.0, 0.0, 0.0);
+            for k in k0 + 1..=k1 {
+                let (u, dt) = raw(k);
+                let c = m.correct(&u, dt);
+                rot += c.phi.abs();
+                dist += c.x.hypot(c.y);
+                time += Self::moving_time(&u, dt);
+                x = x.compose(&c);
+            }
+            (x, rot, dist, time)
+        };
+        let (mut num, mut den) = (0.0, 0.0);
+        for &(k0, k1) in &windows {
+            let (o, _, _, _) = compose(&m, k0, k1);
+            let r = truth_rel(k0, k1);
+            num += r.x * o.x + r.y * o.y;
+            den += o.x * o.x + o.y * o.y;
+        }
+        if den <= 0.0 {
+            return Err(missing(ds, "odometry fit: the robot does not move"));
+        }
+        m.v_scale = num / den;
+        // Random part: squared residuals of the corrected odometry.
+        let (mut fp, mut fxy) = (Vec::new(), Vec::new());
+        let (mut ep, mut ea, mut ec) = (Vec::new(), Vec::new(), Vec::new());
+        for &(k0, k1) in &windows {
+            let (o, rot, dist, dt) = compose(&m, k0, k1);
+            let r = truth_rel(k0, k1);
+            let a = if o.x.hypot(o.y) > 1e-9 {
+                o.y.atan2(o.x)
+            } else {
+                0.0
+            };
+            let (s, c) = a.sin_cos();
+            let (ex, ey) = (r.x - o.x, r.y - o.y);
+            ea.push((c * ex + s * ey).powi(2));
+            ec.push((-s * ex + c * ey).powi(2));
+            ep.push(normalize_angle(r.phi - o.phi).powi(2));
+            fp.push(vec![rot, dist, dt]);
+            fxy.push(vec![dist, dt]);
+        }
+        let p = least_squares(&fp, &ep, true)
+            .ok_or_else(|| missing(ds, "odometry fit: singular heading-noise problem"))?;
+        let a = least_squares(&fxy, &ea, true)
+            .ok_or_else(|| missing(ds, "odometry fit: singular position-noise problem"))?;
+        let c = least_squares(&fxy, &ec, true)
+            .ok_or_else(|| missing(ds, "odometry fit: singular position-noise problem"))?;
+        m.var_phi_per_radian = p[0];
+        m.var_phi_per_metre = p[1];
+        m.var_phi_per_second = p[2];
+        m.var_along_per_metre = a[0];
+        m.var_across_per_metre = c[0];
+        m.var_xy_per_second = 0.5 * (a[1] + c[1]);
+        Ok(m)
+    }
+}
+
+/// Least squares `min |A x − b|` (normal equations; a few unknowns), optionally with
+/// `x ≥ 0` (active set: negative coefficients are fixed at 0 and the rest refitted).
+fn least_squares(rows: &[Vec<f64>], b: &[f64], non_negative: bool) -> Option<Vec<f64>> {
+    let n = rows.first()?.len();
+    let mut active = vec![true; n];
+    loop {
+        let idx: Vec<usize> = (0..n).filter(|&j| active[j]).collect();
+        let mut x = vec![0.0; n];
+        if idx.is_empty() {
+            return Some(x);
+        }
+        let m = idx.len();
+        let mut ata = DMatrix::<f64>::zeros(m, m);
+        let mut atb = nalgebra::DVector::<f64>::zeros(m);
+        for (r, y) in rows.iter().zip(b) {
+            for (i, &ji) in idx.iter().enumerate() {
+                atb[i] += r[ji] * y;
+                for (j, &jj) in idx.iter().enumerate() {
+                    ata[(i, j)] += r[ji] * r[jj];
+                }
+            }
+        }
+        let sol = ata.lu().solve(&atb)?;
+        for (i, &j) in idx.iter().enumerate() {
+            x[j] = sol[i];
+        }
+        if !non_negative {
+            return Some(x);
+        }
+        match idx
+            .iter()
+            .copied()
+            .filter(|&j| x[j] < 0.0)
+            .min_by(|&a, &b| x[a].total_cmp(&x[b]))
+        {
+            Some(j) => active[j] = false,
+            None => return Some(x),
+        }
+    }
 }
 
 fn check_options(ds: &Dataset, opts: &LandmarkOptions) -> Result<(), ExperimentError> {
@@ -474,7 +807,7 @@ fn localization_pairs(
             .enumerate()
             .filter_map(|(i, m)| index.get(&m.landmark).map(|&j| (i, j)))
             .collect();
-        // Outliers (≈ 2 % of MRCLAM's bearings lie beyond 5σ) are gated individually.
+        let known_gate = opts.known_gate_alpha.map(ChiSquareGate::new).transpose()?;
         let mut kept = Vec::with_capacity(pairs.len());
         for (i, j) in pairs {
             let o = MapPairingObs {
@@ -482,7 +815,10 @@ fn localization_pairs(
                 map: map[j].1.clone(),
             };
             let inn = eif.innovation(&o)?;
-            if !opts.gate_known || gate.accepts(inn.mahalanobis2, inn.f.len()) {
+            if known_gate
+                .as_ref()
+                .is_none_or(|g| g.accepts(inn.mahalanobis2, inn.f.len()))
+            {
                 kept.push((i, j));
             }
         }
@@ -492,14 +828,21 @@ fn localization_pairs(
         }
         return Ok(pairs);
     }
-    // Candidates: the landmarks in range and in the field of view of the predicted sensor.
+    // Candidates: the landmarks in range and in the field of view of the predicted sensor,
+    // both widened by three standard deviations of the robot location.
     let x_ws = eif.robot().compose(&sensor.x_rs);
+    let c = eif.cov();
+    let s_xy = (c[(0, 0)] + c[(1, 1)]).max(0.0).sqrt();
+    let s_phi = c[(2, 2)].max(0.0).sqrt();
     let near: Vec<usize> = map
         .iter()
         .enumerate()
         .filter(|(_, (_, p))| {
             let d = x_ws.inverse_transform_point(&p.loc.translation());
-            d.norm() <= opts.max_range && d.x > 0.0 && d.y.atan2(d.x).abs() <= opts.half_fov
+            let r = d.norm();
+            let fov =
+                opts.half_fov + 3.0 * s_phi + (3.0 * s_xy / r.max(1e-6)).min(std::f64::consts::PI);
+            r <= opts.max_range + 3.0 * s_xy && d.y.atan2(d.x).abs() <= fov
         })
         .map(|(j, _)| j)
         .collect();
@@ -511,7 +854,7 @@ fn localization_pairs(
         .map(|&j| MapFeature::a_priori(map[j].1.clone()))
         .collect();
     let model_at = |x: Location| EntityModel::new(x, Some(0), obs.to_vec(), features.clone(), 3);
-    let hyp: Hypothesis = match opts.association {
+    let pairs: Vec<(usize, usize)> = match opts.association {
         LandmarkAssociation::UniqueCandidate => {
             let mut uc = UniqueCandidate::new(obs.len(), features.len());
             loop {
@@ -529,25 +872,119 @@ fn localization_pairs(
                 }
                 fuse(eif, &round.pairs, &near)?;
             }
-            uc.hypothesis()
+            uc.hypothesis().pairs()
         }
         _ => {
             let model = model_at(eif.robot())?;
             let p = to_dyn(&eif.cov());
             let compat = CompatibilityMatrix::compute(&model, &p, gate)?;
-            let h = if opts.association == LandmarkAssociation::Jcbb {
+            let h: Hypothesis = if opts.association == LandmarkAssociation::Jcbb {
                 jcbb(&compat, &p, gate, &JcbbOptions::default())?.hypothesis
             } else {
                 nearest_neighbour(&compat, &p, gate)?
             };
-            let pairs = h.pairs();
+            let mut pairs = h.pairs();
+            if let Some(a) = opts.ambiguity_alpha {
+                let wide = ChiSquareGate::new(a)?;
+                let wide_compat = CompatibilityMatrix::compute(&model, &p, &wide)?;
+                pairs =
+                    unambiguous_pairs(&wide_compat, &p, &wide, &pairs, opts.ambiguity_max_nodes);
+            }
             if !pairs.is_empty() {
                 fuse(eif, &pairs, &near)?;
             }
-            h
+            pairs
         }
     };
-    Ok(hyp.pairs().into_iter().map(|(i, j)| (i, near[j])).collect())
+    Ok(pairs.into_iter().map(|(i, j)| (i, near[j])).collect())
+}
+
+/// The pairings of `best` that every rival hypothesis shares: a rival is any set of at
+/// least `best.len()` pairings (each sighting with one landmark, each landmark once) that is
+/// jointly compatible at the wider gate `wide` (the pairing candidates from `compat`,
+/// computed at that gate). A pairing that some rival replaces or drops is ambiguous and
+/// refused — the paper's unique-candidate rule (§3) lifted from single sightings to the
+/// joint hypothesis of a burst. Returns no pairing when the enumeration exceeds
+/// `max_nodes` (then everything counts as ambiguous).
+fn unambiguous_pairs(
+    compat: &CompatibilityMatrix,
+    p: &DMatrix<f64>,
+    wide: &ChiSquareGate,
+    best: &[(usize, usize)],
+    max_nodes: usize,
+) -> Vec<(usize, usize)> {
+    struct Search<'a> {
+        compat: &'a CompatibilityMatrix,
+        p: &'a DMatrix<f64>,
+        wide: &'a ChiSquareGate,
+        need: usize,
+        nodes: usize,
+        max_nodes: usize,
+        common: Vec<(usize, usize)>,
+        current: Vec<(usize, usize)>,
+        used: Vec<bool>,
+    }
+    impl Search<'_> {
+        /// Returns false when the node budget is exhausted.
+        fn visit(&mut self, i: usize) -> bool {
+            let n = self.compat.num_observations();
+            if self.common.is_empty() {
+                return true;
+            }
+            if self.current.len() + (n - i) < self.need {
+                return true;
+            }
+            if i == n {
+                // A rival: keep only the pairings it shares.
+                let cur = &self.current;
+                self.common.retain(|c| cur.contains(c));
+                return true;
+            }
+            for c in self.compat.candidates(i) {
+                let j = c.feature;
+                if self.used[j] {
+                    continue;
+                }
+                self.nodes += 1;
+                if self.nodes > self.max_nodes {
+                    return false;
+                }
+                self.current.push((i, j));
+                let ok = self
+                    .compat
+                    .joint_d2(self.p, &self.current)
+                    .is_ok_and(|(d2, dof)| self.wide.accepts(d2, dof));
+                if ok {
+                    self.used[j] = true;
+                    let go_on = self.visit(i + 1);
+                    self.used[j] = false;
+                    if !go_on {
+                        return false;
+                    }
+                }
+                self.current.pop();
+                if self.common.is_empty() {
+                    return true;
+                }
+            }
+            self.visit(i + 1)
+        }
+    }
+    if best.is_empty() {
+        return Vec::new();
+    }
+    let mut s = Search {
+        compat,
+        p,
+        wide,
+        need: best.len(),
+        nodes: 0,
+        max_nodes,
+        common: best.to_vec(),
+        current: Vec::with_capacity(best.len()),
+        used: vec![false; compat.num_features],
+    };
+    if s.visit(0) { s.common } else { Vec::new() }
 }
 
 /// Builds the landmark map with the SPmap EKF from range–bearing points (the map unknown),
