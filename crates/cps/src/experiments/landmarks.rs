@@ -116,16 +116,23 @@ pub struct LandmarkOptions {
     /// With [`LandmarkAssociation::Known`], drop the pairings that fail a χ² gate of this
     /// significance on their own: misread barcodes (a landmark across the arena) and gross
     /// outliers (≈ 2 % of MRCLAM's bearings lie beyond 5σ). `None` fuses every pairing.
-    /// Default `Some(1e-6)`: a gate at the association's α (0.01) locks the filter out
-    /// after a drift during a long gap between sightings.
+    /// Default `Some(1e-3)`.
     pub known_gate_alpha: Option<f64>,
     /// Refuse ambiguous pairings (JCBB and nearest neighbour, localization and map
     /// building): a pairing is fused only if every rival hypothesis with as many pairings,
     /// jointly compatible at this wider significance, shares it. `None` fuses the
     /// strategy's hypothesis as it is. Default `Some(1e-3)`.
     pub ambiguity_alpha: Option<f64>,
+    /// A rival hypothesis counts only if its joint Mahalanobis distance exceeds the chosen
+    /// one's by less than this (≥ 0; `+∞` counts every rival). Default 6 (a likelihood
+    /// ratio of 20).
+    pub ambiguity_margin: f64,
     /// Node budget of the rival enumeration (beyond it nothing is fused). Default 20 000.
     pub ambiguity_max_nodes: usize,
+    /// Sightings less than this apart (s) are one burst (one camera frame: MRCLAM stamps
+    /// the sightings of a frame up to a few ms apart), paired and fused together. Default
+    /// 0.02 s.
+    pub burst_window: f64,
     /// Iterated EIF options.
     pub iterated: IteratedOptions,
 }
@@ -144,8 +151,10 @@ impl Default for LandmarkOptions {
             max_range: 8.0,
             half_fov: 0.65,
             new_feature_alpha: 1e-4,
-            known_gate_alpha: Some(1e-6),
-            ambiguity_alpha: Some(1e-3),
+            known_gate_alpha: Some(1e-3),
+            ambiguity_alpha: Some(0.01),
+            ambiguity_margin: 12.0,
+            burst_window: 0.02,
             ambiguity_max_nodes: 20_000,
             iterated: IteratedOptions {
                 max_iterations: 30,
@@ -367,7 +376,14 @@ fn increment(ds: &Dataset, k: usize, opts: &LandmarkOptions) -> (Location, Matri
 /// distance and time, and the forward distances; random part: the squared residuals of the
 /// corrected odometry on `|Δφ'|`, `|d'|`, `Δt`, non-negative). The default is the fit on
 /// the first 200 s of MRCLAM dataset 6, robot 3 (the subset in `data/mrclam`), windows of
-/// 10 s, lag 0.2 s.
+/// 10 s, lag 0.2 s — except `var_phi_per_radian`, raised from the fitted 7.1e-4 to 0.01
+/// rad²/rad: the three heading terms are nearly collinear (the robot drives at almost
+/// constant speed) and the fit puts the turning noise into the per-metre term, but MRCLAM's
+/// turns are bang-bang pulses of ω = 0.408 rad/s whose heading residual is much larger
+/// (over 5 s windows of the whole robot-3 log: RMS 0.084 rad in pulse turns, ≈ 0.019
+/// rad²/rad, against 0.047 rad driving straight); with the fitted value a turn during a
+/// 14 s gap at t ≈ 365 s ends 19° off at σ 7.8°, and the unknown-association runs lose the
+/// track there.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OdometryModel {
     /// Time by which the odometry's stamps lead the truth and the sightings (s): the
@@ -408,7 +424,8 @@ impl Default for OdometryModel {
             var_along_per_metre: 3.75e-3,
             var_across_per_metre: 1.90e-3,
             var_xy_per_second: 0.0,
-            var_phi_per_radian: 7.06e-4,
+            // Fitted 7.06e-4; raised to 0.01 (see the type's docs).
+            var_phi_per_radian: 0.01,
             var_phi_per_metre: 2.68e-3,
             var_phi_per_second: 6.66e-5,
         }
@@ -676,6 +693,31 @@ fn check_options(ds: &Dataset, opts: &LandmarkOptions) -> Result<(), ExperimentE
     Ok(())
 }
 
+/// Whether the sightings pending at step k belong to a burst that goes on at step k + 1
+/// (sightings there, less than `window` after the first pending one).
+fn burst_continues(ds: &Dataset, k: usize, pending: &[&RangeBearing], window: f64) -> bool {
+    let Some(first) = pending.first() else {
+        return false;
+    };
+    k + 1 < ds.trajectory.len()
+        && ds.trajectory[k + 1].time - first.time <= window
+        && !ds.landmarks_at(k + 1).is_empty()
+}
+
+/// Records the estimate of a step whose sightings wait for the rest of their burst.
+fn continue_step(estimates: &mut Vec<StepEstimate>, ds: &Dataset, k: usize, eif: &RobotEif) {
+    let s = &ds.trajectory[k];
+    let x = eif.robot();
+    estimates.push(StepEstimate {
+        step: k,
+        time: s.time,
+        estimate: x,
+        cov: robot_covariance_world(&x, &eif.cov()),
+        truth: s.truth,
+        odometry: s.odometry,
+    });
+}
+
 /// Runs the localization against the dataset's landmark map (`map.vertical_edges`).
 ///
 /// # Errors
@@ -708,17 +750,23 @@ pub fn run_localization(
     let mut estimates = Vec::with_capacity(ds.trajectory.len());
     let mut steps = Vec::new();
     let (mut total_s, mut total_p, mut total_w) = (0, 0, 0);
+    let mut pending: Vec<&RangeBearing> = Vec::new();
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         if k > 0 {
             let (u, q) = increment(ds, k, opts);
             eif.predict(u, q).map_err(|e| err(&e))?;
         }
-        let sightings: Vec<&RangeBearing> = ds
-            .landmarks_at(k)
-            .iter()
-            .filter(|m| m.range.is_finite() && m.bearing.is_finite())
-            .collect();
+        pending.extend(
+            ds.landmarks_at(k)
+                .iter()
+                .filter(|m| m.range.is_finite() && m.bearing.is_finite()),
+        );
+        if burst_continues(ds, k, &pending, opts.burst_window) {
+            continue_step(&mut estimates, ds, k, &eif);
+            continue;
+        }
+        let sightings = std::mem::take(&mut pending);
         if !sightings.is_empty() {
             let obs: Vec<UncertainLocation> = sightings
                 .iter()
@@ -857,22 +905,41 @@ fn localization_pairs(
     let pairs: Vec<(usize, usize)> = match opts.association {
         LandmarkAssociation::UniqueCandidate => {
             let mut uc = UniqueCandidate::new(obs.len(), features.len());
+            let mut fused = Vec::new();
             loop {
                 let model = model_at(eif.robot())?;
                 let p = to_dyn(&eif.cov());
-                let compat = CompatibilityMatrix::compute_for(
-                    &model,
-                    &p,
-                    gate,
-                    &uc.remaining_observations(),
-                )?;
+                let remaining = uc.remaining_observations();
+                let compat = CompatibilityMatrix::compute_for(&model, &p, gate, &remaining)?;
                 let round = uc.round(&compat, &p, gate)?;
                 if round.pairs.is_empty() {
                     break;
                 }
-                fuse(eif, &round.pairs, &near)?;
+                // The round's pairings are unique one by one; a rival joint hypothesis of the
+                // burst (e.g. every sighting shifted by one landmark) still refuses them.
+                let pairs = match opts.ambiguity_alpha {
+                    Some(a) => {
+                        let wide = ChiSquareGate::new(a)?;
+                        let wide_compat =
+                            CompatibilityMatrix::compute_for(&model, &p, &wide, &remaining)?;
+                        unambiguous_pairs(
+                            &wide_compat,
+                            &p,
+                            &wide,
+                            &round.pairs,
+                            opts.ambiguity_margin,
+                            opts.ambiguity_max_nodes,
+                        )
+                    }
+                    None => round.pairs.clone(),
+                };
+                if pairs.is_empty() {
+                    break;
+                }
+                fuse(eif, &pairs, &near)?;
+                fused.extend(pairs);
             }
-            uc.hypothesis().pairs()
+            fused
         }
         _ => {
             let model = model_at(eif.robot())?;
@@ -887,8 +954,14 @@ fn localization_pairs(
             if let Some(a) = opts.ambiguity_alpha {
                 let wide = ChiSquareGate::new(a)?;
                 let wide_compat = CompatibilityMatrix::compute(&model, &p, &wide)?;
-                pairs =
-                    unambiguous_pairs(&wide_compat, &p, &wide, &pairs, opts.ambiguity_max_nodes);
+                pairs = unambiguous_pairs(
+                    &wide_compat,
+                    &p,
+                    &wide,
+                    &pairs,
+                    opts.ambiguity_margin,
+                    opts.ambiguity_max_nodes,
+                );
             }
             if !pairs.is_empty() {
                 fuse(eif, &pairs, &near)?;
@@ -899,18 +972,20 @@ fn localization_pairs(
     Ok(pairs.into_iter().map(|(i, j)| (i, near[j])).collect())
 }
 
-/// The pairings of `best` that every rival hypothesis shares: a rival is any set of at
-/// least `best.len()` pairings (each sighting with one landmark, each landmark once) that is
-/// jointly compatible at the wider gate `wide` (the pairing candidates from `compat`,
-/// computed at that gate). A pairing that some rival replaces or drops is ambiguous and
-/// refused — the paper's unique-candidate rule (§3) lifted from single sightings to the
-/// joint hypothesis of a burst. Returns no pairing when the enumeration exceeds
-/// `max_nodes` (then everything counts as ambiguous).
+/// The pairings of `best` that every rival hypothesis shares: a rival is any other set of
+/// at least `best.len()` pairings (each sighting with one landmark, each landmark once)
+/// that is jointly compatible at the wider gate `wide` (the pairing candidates from
+/// `compat`, computed at that gate) and whose joint Mahalanobis distance exceeds best's by
+/// less than `margin` (a likelihood ratio below `exp(margin / 2)`). A pairing that some
+/// rival replaces or drops is ambiguous and refused — the paper's unique-candidate rule
+/// (§3) lifted from single sightings to the joint hypothesis of a burst. Returns no pairing
+/// when the enumeration exceeds `max_nodes` (then everything counts as ambiguous).
 fn unambiguous_pairs(
     compat: &CompatibilityMatrix,
     p: &DMatrix<f64>,
     wide: &ChiSquareGate,
     best: &[(usize, usize)],
+    margin: f64,
     max_nodes: usize,
 ) -> Vec<(usize, usize)> {
     struct Search<'a> {
@@ -918,26 +993,28 @@ fn unambiguous_pairs(
         p: &'a DMatrix<f64>,
         wide: &'a ChiSquareGate,
         need: usize,
+        limit: f64,
         nodes: usize,
         max_nodes: usize,
+        best: Vec<(usize, usize)>,
         common: Vec<(usize, usize)>,
         current: Vec<(usize, usize)>,
         used: Vec<bool>,
     }
     impl Search<'_> {
         /// Returns false when the node budget is exhausted.
-        fn visit(&mut self, i: usize) -> bool {
+        fn visit(&mut self, i: usize, d2: f64) -> bool {
             let n = self.compat.num_observations();
-            if self.common.is_empty() {
-                return true;
-            }
-            if self.current.len() + (n - i) < self.need {
+            if self.common.is_empty() || self.current.len() + (n - i) < self.need {
                 return true;
             }
             if i == n {
-                // A rival: keep only the pairings it shares.
-                let cur = &self.current;
-                self.common.retain(|c| cur.contains(c));
+                // A rival (not best itself, close enough): keep only what it shares.
+                let mut cur = self.current.clone();
+                cur.sort_unstable();
+                if cur != self.best && d2 < self.limit {
+                    self.common.retain(|c| cur.contains(c));
+                }
                 return true;
             }
             for c in self.compat.candidates(i) {
@@ -950,13 +1027,14 @@ fn unambiguous_pairs(
                     return false;
                 }
                 self.current.push((i, j));
-                let ok = self
+                let joint = self
                     .compat
                     .joint_d2(self.p, &self.current)
-                    .is_ok_and(|(d2, dof)| self.wide.accepts(d2, dof));
-                if ok {
+                    .ok()
+                    .filter(|&(d2, dof)| self.wide.accepts(d2, dof));
+                if let Some((d2, _)) = joint {
                     self.used[j] = true;
-                    let go_on = self.visit(i + 1);
+                    let go_on = self.visit(i + 1, d2);
                     self.used[j] = false;
                     if !go_on {
                         return false;
@@ -967,24 +1045,35 @@ fn unambiguous_pairs(
                     return true;
                 }
             }
-            self.visit(i + 1)
+            self.visit(i + 1, d2)
         }
     }
     if best.is_empty() {
         return Vec::new();
     }
+    let Ok((d2_best, _)) = compat.joint_d2(p, best) else {
+        return Vec::new();
+    };
+    let mut sorted = best.to_vec();
+    sorted.sort_unstable();
     let mut s = Search {
         compat,
         p,
         wide,
         need: best.len(),
+        limit: d2_best + margin,
         nodes: 0,
         max_nodes,
+        best: sorted,
         common: best.to_vec(),
         current: Vec::with_capacity(best.len()),
         used: vec![false; compat.num_features],
     };
-    if s.visit(0) { s.common } else { Vec::new() }
+    if s.visit(0, 0.0) {
+        s.common
+    } else {
+        Vec::new()
+    }
 }
 
 /// Builds the landmark map with the SPmap EKF from range–bearing points (the map unknown),
