@@ -1,28 +1,27 @@
-//! `cps-fuzz`: a seeded, time-bounded mutation fuzzer for the CPS readers and the image
-//! pipeline (see `docs/fuzzing.md`).
+//! `cps-fuzz`: the stable-toolchain companion of the libFuzzer targets (see
+//! `docs/fuzzing.md`).
 //!
-//! libFuzzer (cargo-fuzz) needs a nightly compiler's sanitizer-coverage instrumentation,
-//! which this machine does not have; this binary drives the same target functions with a
-//! deterministic mutation loop instead: seeds from `data/` (or built from it), mutations
-//! (bit flips, interesting bytes and tokens, deletions, duplications, splices), every
-//! input run under `catch_unwind`. A panic is a crash: its input is saved to
-//! `fuzz/artifacts/<target>/` and the loop goes on. The run is reproducible from the seed.
-//!
-//! Usage: `cps-fuzz <target|all> [seconds] [seed]`, or `cps-fuzz replay <target> <file>`.
+//! * `cps-fuzz list` — the target names;
+//! * `cps-fuzz seeds <target> <dir>` — writes the target's seeds (built from `data/`) into
+//!   `dir` (`run.sh` fills `fuzz/corpus/<target>/` with it);
+//! * `cps-fuzz replay <target> <file>...` — runs inputs (e.g. a libFuzzer crash artifact)
+//!   through the target, reports a panic and exits 1;
+//! * `cps-fuzz run <target|all> [seconds] [seed]` — the fallback when libFuzzer cannot be
+//!   built (`run.sh --stable`): a seeded, coverage-blind mutation loop (bit flips,
+//!   interesting bytes and tokens, deletions, duplications, splices) over the same target
+//!   functions, every input under `catch_unwind`; crashes go to `fuzz/artifacts/<target>/`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::cell::RefCell;
 use std::collections::BTreeMap;
-use std::io::{Cursor, Read};
 use std::panic::{self, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data");
+use cps_fuzz::{MAX_INPUT, TARGETS, Target, seeds::seeds};
+
 const ARTIFACTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/artifacts");
-const SECTION: &[u8] = b"\n=====\n";
-const MAX_INPUT: usize = 256 * 1024;
 
 /// A deterministic xorshift64* generator (no dependency needed for a fuzzer's coin flips).
 struct Rng(u64);
@@ -152,370 +151,8 @@ fn mutate(rng: &mut Rng, input: &mut Vec<u8>, corpus: &[Vec<u8>]) {
 }
 
 // ---------------------------------------------------------------------------------------
-// Targets
+// Stable driver
 // ---------------------------------------------------------------------------------------
-
-type Target = fn(&[u8]);
-
-fn targets() -> Vec<(&'static str, Target)> {
-    vec![
-        ("carmen", fuzz_carmen as Target),
-        ("mrclam", fuzz_mrclam),
-        ("dataset", fuzz_dataset),
-        ("willson", fuzz_willson),
-        ("image", fuzz_image),
-    ]
-}
-
-/// CARMEN log reader: every record of the stream, with and without odometry filling.
-fn fuzz_carmen(data: &[u8]) {
-    use cps_laser::carmen::{CarmenOptions, CarmenReader};
-    let r = CarmenReader::with_options(Cursor::new(data), CarmenOptions::default());
-    for rec in r.take(10_000) {
-        let _ = rec;
-    }
-    let r = CarmenReader::with_options(Cursor::new(data), CarmenOptions::default());
-    for rec in r.lasers_with_odometry().take(10_000) {
-        let _ = rec;
-    }
-    // The dataset importer (CARMEN → dataset) through a file.
-    let dir = scratch("carmen");
-    let log = dir.join("log.clf");
-    std::fs::write(&log, data).unwrap();
-    let opts = cps_dataset::CarmenImportOptions {
-        max_scans: Some(500),
-        ..Default::default()
-    };
-    let _ = cps_dataset::import_carmen(&log, &cps_dataset::CarmenReference::LogPoses, &opts);
-}
-
-const MRCLAM_FILES: [&str; 5] = [
-    "Barcodes.dat",
-    "Landmark_Groundtruth.dat",
-    "Robot3_Groundtruth.dat",
-    "Robot3_Measurement.dat",
-    "Robot3_Odometry.dat",
-];
-
-/// MRCLAM importer: the input is the five files joined by `\n=====\n`.
-fn fuzz_mrclam(data: &[u8]) {
-    let dir = scratch("mrclam");
-    let parts = split_sections(data);
-    for (i, name) in MRCLAM_FILES.iter().enumerate() {
-        let p = dir.join(name);
-        let _ = std::fs::remove_file(&p);
-        if let Some(s) = parts.get(i) {
-            std::fs::write(&p, s).unwrap();
-        }
-    }
-    let opts = cps_dataset::MrclamOptions {
-        duration: Some(20.0),
-        ..Default::default()
-    };
-    let _ = cps_dataset::import_mrclam(&dir, &opts);
-}
-
-const DATASET_FILES: [&str; 6] = [
-    "manifest.json",
-    "map.json",
-    "trajectory.csv",
-    "laser.jsonl",
-    "landmarks.csv",
-    "images.csv",
-];
-
-/// Dataset readers: each section through its own parser, then the whole as a directory
-/// through `Dataset::load` and `validate`.
-fn fuzz_dataset(data: &[u8]) {
-    use cps_dataset as d;
-    let parts = split_sections(data);
-    let text = |i: usize| {
-        parts
-            .get(i)
-            .map(|s| String::from_utf8_lossy(s).into_owned())
-    };
-    let p = Path::new("fuzz");
-    if let Some(t) = text(0) {
-        let _ = serde_json::from_str::<d::Manifest>(&t);
-    }
-    if let Some(t) = text(1) {
-        if let Ok(m) = serde_json::from_str::<d::Map>(&t) {
-            for w in &m.walls {
-                let _ = w.segment();
-                let _ = w.length();
-            }
-            for e in &m.vertical_edges {
-                let _ = e.entity();
-            }
-        }
-    }
-    if let Some(t) = text(2) {
-        let _ = d::parse_trajectory(p, &t);
-    }
-    if let Some(t) = text(3) {
-        let _ = d::parse_scans(p, &t);
-    }
-    if let Some(t) = text(4) {
-        let _ = d::parse_landmarks(p, &t);
-    }
-    if let Some(t) = text(5) {
-        let _ = d::parse_images(p, &t);
-    }
-    let dir = scratch("dataset");
-    for (i, name) in DATASET_FILES.iter().enumerate() {
-        let f = dir.join(name);
-        let _ = std::fs::remove_file(&f);
-        if let Some(s) = parts.get(i) {
-            std::fs::write(&f, s).unwrap();
-        }
-    }
-    if let Ok(ds) = d::Dataset::load(&dir) {
-        let _ = ds.validate();
-        let _ = ds.summary();
-        for k in 0..ds.steps().min(50) {
-            if let (Some(s), Some(l)) = (ds.scan(k), ds.manifest.laser.as_ref()) {
-                let _ = s.to_scan(l);
-            }
-            let _ = ds.landmarks_at(k);
-            let _ = ds.images_at(k);
-        }
-    }
-}
-
-/// Willson-format calibration data: point files and camera files, then (for a parsed
-/// point file of sensible size) a coplanar / non-coplanar calibration attempt.
-fn fuzz_willson(data: &[u8]) {
-    use cps_vision::calib as willson;
-    let t = String::from_utf8_lossy(data);
-    if let Ok(points) = willson::parse_willson_points(&t, "fuzz") {
-        let _ = points;
-    }
-    if let Ok(cam) = willson::parse_willson_camera(&t, "fuzz") {
-        let _ = willson::format_willson_camera(&cam);
-    }
-}
-
-/// Image decoding (PNG, JPEG, PNM, TIFF by content, with decoder limits), then vertical-edge
-/// extraction and chessboard detection.
-fn fuzz_image(data: &[u8]) {
-    use cps_vision::edges::{EdgeOptions, detect_vertical_edges};
-    use cps_vision::target::{ChessboardOptions, ChessboardTarget, detect_chessboard};
-    let Ok(reader) = image::ImageReader::new(Cursor::new(data)).with_guessed_format() else {
-        return;
-    };
-    let mut reader = reader;
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(1024);
-    limits.max_image_height = Some(1024);
-    limits.max_alloc = Some(64 << 20);
-    reader.limits(limits);
-    let Ok(img) = reader.decode() else { return };
-    let Ok(gray) = cps_vision::edges::to_gray(&img) else {
-        return;
-    };
-    let _ = detect_vertical_edges(&gray, None, &EdgeOptions::default());
-    if let Ok(target) = ChessboardTarget::new(5, 4, 1.0) {
-        let _ = detect_chessboard(&gray, &target, &ChessboardOptions::default());
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// Seeds
-// ---------------------------------------------------------------------------------------
-
-fn read_maybe_gz(path: &Path) -> Vec<u8> {
-    let raw = std::fs::read(path).unwrap_or_default();
-    if raw.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        let _ = flate2::read::MultiGzDecoder::new(&raw[..]).read_to_end(&mut out);
-        out
-    } else {
-        raw
-    }
-}
-
-fn head_lines(bytes: &[u8], n: usize) -> Vec<u8> {
-    let mut out = Vec::new();
-    for (i, l) in bytes.split_inclusive(|&b| b == b'\n').enumerate() {
-        if i >= n {
-            break;
-        }
-        out.extend_from_slice(l);
-    }
-    out
-}
-
-fn join_sections(parts: &[Vec<u8>]) -> Vec<u8> {
-    let mut out = Vec::new();
-    for (i, p) in parts.iter().enumerate() {
-        if i > 0 {
-            out.extend_from_slice(SECTION);
-        }
-        out.extend_from_slice(p);
-    }
-    out
-}
-
-fn split_sections(data: &[u8]) -> Vec<&[u8]> {
-    let mut out = Vec::new();
-    let mut rest = data;
-    loop {
-        match rest.windows(SECTION.len()).position(|w| w == SECTION) {
-            Some(i) => {
-                out.push(&rest[..i]);
-                rest = &rest[i + SECTION.len()..];
-            }
-            None => {
-                out.push(rest);
-                return out;
-            }
-        }
-    }
-}
-
-fn seeds(target: &str) -> Vec<Vec<u8>> {
-    let data = Path::new(DATA);
-    match target {
-        "carmen" => vec![
-            head_lines(
-                &read_maybe_gz(&data.join("carmen/mit-csail-first200.clf.gz")),
-                40,
-            ),
-            head_lines(
-                &read_maybe_gz(&data.join("carmen/csail-corrected-first30.log.gz")),
-                20,
-            ),
-            head_lines(
-                &read_maybe_gz(&data.join("laser/intel-corrected-first200.log.gz")),
-                20,
-            ),
-            head_lines(
-                &read_maybe_gz(&data.join("laser/mit-csail-first300.clf.gz")),
-                30,
-            ),
-        ],
-        "mrclam" => {
-            let dir = data.join("mrclam");
-            let parts: Vec<Vec<u8>> = MRCLAM_FILES
-                .iter()
-                .map(|f| {
-                    let p = dir.join(f);
-                    let b = if p.exists() {
-                        read_maybe_gz(&p)
-                    } else {
-                        read_maybe_gz(&dir.join(format!("{f}.gz")))
-                    };
-                    head_lines(&b, 400)
-                })
-                .collect();
-            vec![join_sections(&parts)]
-        }
-        "dataset" => {
-            let opts = cps_dataset::MrclamOptions {
-                duration: Some(10.0),
-                ..Default::default()
-            };
-            let mut out = Vec::new();
-            if let Ok((mut ds, _)) = cps_dataset::import_mrclam(&data.join("mrclam"), &opts) {
-                ds.trajectory.truncate(30);
-                let k = ds.trajectory.len();
-                ds.landmarks.retain(|m| m.step < k);
-                out.push(dataset_sections(&ds));
-            }
-            let copts = cps_dataset::CarmenImportOptions {
-                max_scans: Some(5),
-                ..Default::default()
-            };
-            if let Ok((ds, _)) = cps_dataset::import_carmen(
-                &data.join("carmen/mit-csail-first200.clf.gz"),
-                &cps_dataset::CarmenReference::LogPoses,
-                &copts,
-            ) {
-                out.push(dataset_sections(&ds));
-            }
-            out
-        }
-        "willson" => {
-            let mut out = Vec::new();
-            for d in ["cc_default", "ncc_default"] {
-                let dir = data.join("calibration/tsai/willson-generated").join(d);
-                if let Ok(rd) = std::fs::read_dir(&dir) {
-                    let mut names: Vec<PathBuf> = rd.flatten().map(|e| e.path()).collect();
-                    names.sort();
-                    for p in names {
-                        out.push(head_lines(&std::fs::read(&p).unwrap_or_default(), 60));
-                    }
-                }
-            }
-            out.push(
-                std::fs::read(data.join("calibration/tsai/willson-v3.0b3/encccpcc.dat"))
-                    .unwrap_or_default(),
-            );
-            out
-        }
-        "image" => image_seeds(),
-        _ => Vec::new(),
-    }
-}
-
-fn dataset_sections(ds: &cps_dataset::Dataset) -> Vec<u8> {
-    let dir = scratch("seed");
-    let _ = std::fs::remove_dir_all(&dir);
-    if ds.write(&dir).is_err() {
-        return Vec::new();
-    }
-    let parts: Vec<Vec<u8>> = DATASET_FILES
-        .iter()
-        .map(|f| std::fs::read(dir.join(f)).unwrap_or_default())
-        .collect();
-    let mut s = join_sections(&parts);
-    s.truncate(MAX_INPUT);
-    s
-}
-
-fn image_seeds() -> Vec<Vec<u8>> {
-    use image::{DynamicImage, GrayImage, ImageFormat, Luma};
-    let board = GrayImage::from_fn(140, 130, |x, y| {
-        let (i, j) = ((x as i32 - 10) / 20, (y as i32 - 20) / 20);
-        let inside = (10..130).contains(&x) && (20..120).contains(&y);
-        Luma([if inside && (i + j) % 2 == 0 { 30 } else { 220 }])
-    });
-    let mut out = Vec::new();
-    let mut imgs = vec![DynamicImage::ImageLuma8(board)];
-    let york = Path::new(DATA).join("images/york_P1020829_indoor.jpg");
-    if let Ok(img) = image::open(&york) {
-        imgs.push(img.resize(160, 120, image::imageops::FilterType::Triangle));
-    }
-    for img in &imgs {
-        for fmt in [
-            ImageFormat::Png,
-            ImageFormat::Jpeg,
-            ImageFormat::Pnm,
-            ImageFormat::Tiff,
-        ] {
-            let mut buf = Cursor::new(Vec::new());
-            let res = if fmt == ImageFormat::Jpeg || fmt == ImageFormat::Pnm {
-                DynamicImage::ImageLuma8(img.to_luma8()).write_to(&mut buf, fmt)
-            } else {
-                img.write_to(&mut buf, fmt)
-            };
-            if res.is_ok() {
-                out.push(buf.into_inner());
-            }
-        }
-    }
-    out
-}
-
-// ---------------------------------------------------------------------------------------
-// Driver
-// ---------------------------------------------------------------------------------------
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cps-fuzz-{}-{name}", std::process::id()));
-    let _ = std::fs::create_dir_all(&d);
-    d
-}
 
 thread_local! {
     static LAST_PANIC: RefCell<Option<String>> = const { RefCell::new(None) };
@@ -601,56 +238,96 @@ fn fuzz(name: &str, f: Target, secs: f64, seed: u64) -> Outcome {
     out
 }
 
+fn usage() -> ! {
+    eprintln!(
+        "usage: cps-fuzz list | seeds <target> <dir> | replay <target> <file>... | run <target|all> [seconds] [seed]"
+    );
+    std::process::exit(2);
+}
+
+fn find(name: &str) -> Target {
+    cps_fuzz::target(name).unwrap_or_else(|| {
+        eprintln!("unknown target {name}");
+        std::process::exit(2)
+    })
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    install_hook();
-    let all = targets();
-    if args.first().map(String::as_str) == Some("replay") {
-        let (Some(t), Some(file)) = (args.get(1), args.get(2)) else {
-            eprintln!("usage: cps-fuzz replay <target> <file>");
-            std::process::exit(2);
-        };
-        let Some((_, f)) = all.iter().find(|(n, _)| n == t) else {
-            eprintln!("unknown target {t}");
-            std::process::exit(2);
-        };
-        let data = std::fs::read(file).expect("read input");
-        match run_one(*f, &data) {
-            Some(w) => {
-                println!("CRASH {w}");
+    let arg = |i: usize| args.get(i).map(String::as_str);
+    match arg(0) {
+        Some("list") => {
+            for (n, _) in TARGETS {
+                println!("{n}");
+            }
+        }
+        Some("seeds") => {
+            let (Some(t), Some(dir)) = (arg(1), arg(2)) else {
+                usage()
+            };
+            find(t);
+            let dir = Path::new(dir);
+            std::fs::create_dir_all(dir).expect("create the seed directory");
+            let s = seeds(t);
+            for (i, s) in s.iter().enumerate() {
+                std::fs::write(dir.join(format!("seed-{i:03}")), s).expect("write a seed");
+            }
+            cps_fuzz::clean_scratch();
+            println!("{t}: {} seeds in {}", s.len(), dir.display());
+        }
+        Some("replay") => {
+            let Some(t) = arg(1) else { usage() };
+            let f = find(t);
+            install_hook();
+            let mut crashed = 0;
+            for file in &args[2..] {
+                let data = std::fs::read(file).expect("read input");
+                match run_one(f, &data) {
+                    Some(w) => {
+                        println!("{file}: CRASH {w}");
+                        crashed += 1;
+                    }
+                    None => println!("{file}: ok"),
+                }
+            }
+            cps_fuzz::clean_scratch();
+            if crashed > 0 {
                 std::process::exit(1);
             }
-            None => println!("ok"),
         }
-        return;
-    }
-    let which = args.first().cloned().unwrap_or_else(|| "all".into());
-    let secs: f64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(60.0);
-    let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(12);
-    let mut total_crashes = 0;
-    for (name, f) in &all {
-        if which != "all" && which != *name {
-            continue;
+        Some("run") => {
+            let which = arg(1).unwrap_or("all");
+            let secs: f64 = arg(2).and_then(|s| s.parse().ok()).unwrap_or(60.0);
+            let seed: u64 = arg(3).and_then(|s| s.parse().ok()).unwrap_or(12);
+            install_hook();
+            let mut total_crashes = 0;
+            println!(
+                "{:20} {:>10} {:>8} {:>9}",
+                "target", "execs", "exec/s", "crashes"
+            );
+            for (name, f) in TARGETS {
+                if which != "all" && which != *name {
+                    continue;
+                }
+                let t0 = Instant::now();
+                let o = fuzz(name, *f, secs, seed);
+                let dt = t0.elapsed().as_secs_f64();
+                println!(
+                    "{name:20} {:>10} {:>8.0} {:>9}",
+                    o.execs,
+                    o.execs as f64 / dt,
+                    o.crashes.len()
+                );
+                for (w, (n, p)) in &o.crashes {
+                    println!("    CRASH x{n}: {w}\n      input: {}", p.display());
+                }
+                total_crashes += o.crashes.len();
+            }
+            cps_fuzz::clean_scratch();
+            if total_crashes > 0 {
+                std::process::exit(1);
+            }
         }
-        let t0 = Instant::now();
-        let o = fuzz(name, *f, secs, seed);
-        let dt = t0.elapsed().as_secs_f64();
-        println!(
-            "{name:8} {:>9} execs in {dt:6.1} s ({:>8.0}/s), {} distinct crash(es)",
-            o.execs,
-            o.execs as f64 / dt,
-            o.crashes.len()
-        );
-        for (w, (n, p)) in &o.crashes {
-            println!("    CRASH ×{n}: {w}\n      input: {}", p.display());
-        }
-        total_crashes += o.crashes.len();
-        let _ = std::fs::remove_dir_all(scratch(""));
-    }
-    for n in ["carmen", "mrclam", "dataset", "seed"] {
-        let _ = std::fs::remove_dir_all(scratch(n));
-    }
-    if total_crashes > 0 {
-        std::process::exit(1);
+        _ => usage(),
     }
 }
