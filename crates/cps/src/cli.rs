@@ -114,9 +114,50 @@ pub struct ExperimentArgs {
     /// Data-association strategy.
     #[arg(long, value_enum)]
     pub association: Option<Association>,
+    /// Override one of the experiment's options, `NAME=VALUE` (repeatable), e.g.
+    /// `--set scan_match=false --set icp.huber=0.05`; `NAME` is a field of the experiment's
+    /// options (`LaserEkfOptions`, `MonocularEifOptions`; nested with dots), `VALUE` is JSON
+    /// (a bare word is a string).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
     /// Output directory.
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
+}
+
+/// Applies `NAME=VALUE` overrides (see [`ExperimentArgs::set`]) to serialisable options.
+///
+/// # Errors
+/// [`CliError::Input`] naming the override that is malformed, names no option, or has a
+/// value of the wrong type.
+pub fn apply_overrides<T>(base: &T, sets: &[String]) -> Result<T, CliError>
+where
+    T: serde::Serialize + serde::de::DeserializeOwned,
+{
+    let mut v = serde_json::to_value(base).map_err(|e| CliError::Failure(e.to_string()))?;
+    for s in sets {
+        let Some((name, value)) = s.split_once('=') else {
+            return Err(CliError::Input(format!("--set {s}: expected NAME=VALUE")));
+        };
+        let value: serde_json::Value = serde_json::from_str(value.trim())
+            .unwrap_or_else(|_| serde_json::Value::String(value.trim().to_string()));
+        let mut slot = &mut v;
+        for part in name.trim().split('.') {
+            slot = match slot.get_mut(part) {
+                Some(x) => x,
+                None => {
+                    return Err(CliError::Input(format!(
+                        "--set {s}: no option named {name:?}"
+                    )));
+                }
+            };
+        }
+        *slot = value;
+        // Type-check each override as it is applied, so the message names it.
+        serde_json::from_value::<T>(v.clone())
+            .map_err(|e| CliError::Input(format!("--set {s}: {e}")))?;
+    }
+    serde_json::from_value(v).map_err(|e| CliError::Input(e.to_string()))
 }
 
 /// Options of `cps run-all`.
@@ -273,7 +314,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::MonocularEif(a)) => {
             let dir = dataset_dir(&a.dataset)?;
             let ds = load(&dir)?;
-            let mut opts = MonocularEifOptions::default();
+            let mut opts = apply_overrides(&MonocularEifOptions::default(), &a.set)?;
             if let Some(s) = a.association {
                 opts.association = s;
             }
@@ -291,7 +332,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Some(Command::LaserEkf(a)) => {
             let dir = dataset_dir(&a.dataset)?;
             let ds = load(&dir)?;
-            let mut opts = LaserEkfOptions::for_dataset(&ds);
+            let mut opts = apply_overrides(&LaserEkfOptions::for_dataset(&ds), &a.set)?;
             if let Some(s) = a.association {
                 opts.association = s;
             }

@@ -72,6 +72,13 @@ pub enum LaserError {
         #[source]
         source: std::io::Error,
     },
+    /// Scan matching found no usable alignment (too few correspondences, singular
+    /// information).
+    #[error("scan matching failed: {reason}")]
+    ScanMatch {
+        /// Why.
+        reason: String,
+    },
     /// An SPmodel construction failed (should not happen for finite data).
     #[error(transparent)]
     Sp(#[from] cps_spmodel::SpError),

@@ -96,15 +96,46 @@ pub struct LaserEkfOptions {
     pub candidate_distance: f64,
     /// … and their directions differ by less than this (rad).
     pub candidate_angle: f64,
+    /// Predict with point-to-line ICP of each scan against the previous one
+    /// ([`cps_laser::ScanMatcher`]), the robust odometric increment as the prior, instead of
+    /// the odometric increment alone. Default `false` (the paper's filter predicts from
+    /// odometry); [`LaserEkfOptions::real_log`] turns it on.
+    pub scan_match: bool,
+    /// Options of the scan matcher.
+    pub icp: cps_laser::IcpOptions,
+    /// Scans are matched against a keyframe scan, which is replaced by the current scan
+    /// once the robot is farther than this from it (m) …
+    pub keyframe_distance: f64,
+    /// … or has turned more than this (rad) since it; (0, 0) matches every scan against the
+    /// previous one. Matching against a keyframe keeps the increments' errors from adding up
+    /// as a random walk while the keyframe lasts.
+    pub keyframe_angle: f64,
+    /// σ (m) added in quadrature to the translation of a scan-matched increment, per metre
+    /// travelled, for the errors the information form does not see (correlated residuals,
+    /// the unmodelled motion during a scan) …
+    pub icp_sigma_translation_per_metre: f64,
+    /// … and a floor (m) …
+    pub icp_sigma_translation_floor: f64,
+    /// … and the same for the rotation, per radian turned …
+    pub icp_sigma_rotation_per_radian: f64,
+    /// … and its floor (rad).
+    pub icp_sigma_rotation_floor: f64,
+    /// An unpaired local segment is not added to the map when a map segment lies within
+    /// this distance (m) of its line, overlapping it, with directions within
+    /// `duplicate_angle`: it is the same wall seen again with a pairing the gate refused,
+    /// and a second copy would split the wall's later pairings between the two.
+    pub duplicate_distance: f64,
+    /// See `duplicate_distance` (rad).
+    pub duplicate_angle: f64,
 }
 
 impl LaserEkfOptions {
     /// The options for a real log with odometry glitches and lag (the MIT CSAIL CARMEN log):
-    /// the lag widening of the odometry covariance and the scan-to-map alignment on.
+    /// the lag widening of the odometry covariance and the scan-matching prediction on.
     pub fn real_log() -> Self {
         Self {
             lag_fraction: 0.5,
-            align: true,
+            scan_match: true,
             ..Self::default()
         }
     }
@@ -148,6 +179,16 @@ impl Default for LaserEkfOptions {
             align_max_range: 20.0,
             candidate_distance: 1.0,
             candidate_angle: 0.6,
+            scan_match: false,
+            icp: cps_laser::IcpOptions::default(),
+            keyframe_distance: 0.5,
+            keyframe_angle: 0.2,
+            icp_sigma_translation_per_metre: 0.01,
+            icp_sigma_translation_floor: 0.003,
+            icp_sigma_rotation_per_radian: 0.01,
+            icp_sigma_rotation_floor: 0.001,
+            duplicate_distance: 0.0,
+            duplicate_angle: 0.0,
         }
     }
 }
@@ -261,6 +302,28 @@ fn with_floor(s: &Segment, opts: &LaserEkfOptions) -> Segment {
         s.edge.cov[(1, 1)] += opts.sigma_phi_floor * opts.sigma_phi_floor;
     }
     s
+}
+
+/// True if the local segment `s` (robot frame, robot at `x_wr`) lies on one of the map
+/// segments (see [`LaserEkfOptions::duplicate_distance`]).
+fn duplicates_a_wall(
+    x_wr: &Location,
+    s: &Segment,
+    map: &[Segment],
+    opts: &LaserEkfOptions,
+) -> bool {
+    let (a, b) = s.endpoints();
+    let (a, b) = (x_wr.transform_point(&a), x_wr.transform_point(&b));
+    let phi = x_wr.compose(&s.edge.loc).phi;
+    map.iter().any(|m| {
+        let l = m.edge.loc;
+        let (pa, pb) = (l.inverse_transform_point(&a), l.inverse_transform_point(&b));
+        let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
+        hi >= m.start
+            && lo <= m.end
+            && pa.y.abs().max(pb.y.abs()) < opts.duplicate_distance
+            && normalize_angle(phi - l.phi).abs() < opts.duplicate_angle
+    })
 }
 
 /// Runs the laser SPmap experiment on a dataset.
@@ -414,11 +477,64 @@ pub fn run_with_progress(
     let mut previous_u = Location::identity();
     let mut points = Vec::new();
     let mut align_pts: Vec<Vector2<f64>> = Vec::new();
+    let mut matcher = cps_laser::ScanMatcher::new(opts.icp.clone()).map_err(|e| step_err(0)(&e))?;
+    // The keyframe scan, the current frame in it and that location's covariance.
+    let mut reference: Option<(cps_laser::ReferenceScan, Location, Matrix3<f64>)> = None;
+    let mut matched_now: Option<(Location, Matrix3<f64>)> = None;
+    let mut scan_pts: Vec<Vector2<f64>> = Vec::new();
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         let scan = scan_of(ds, k)?;
+        if opts.scan_match {
+            scan_pts.clear();
+            if let Some(scan) = &scan
+                && scan.points_into(&mut points).is_ok()
+            {
+                scan_pts.extend(points.iter().map(|p| p.pos));
+            }
+        }
         if k > 0 {
-            let (mut u, q, kind) = robust_increment(ds, k, &previous_u, opts);
+            let (mut u, mut q, kind) = robust_increment(ds, k, &previous_u, opts);
+            let mut matched: Option<(Location, Matrix3<f64>)> = None;
+            if opts.scan_match
+                && let Some((r, x_kp, c_kp)) = &reference
+                && !scan_pts.is_empty()
+            {
+                // Prior of the current frame in the keyframe's: x_kp ⊕ u, its perturbation's
+                // covariance Ad(u⁻¹) C_kp Ad(u⁻¹)ᵀ + Q (u⁻¹ ⊕ d ⊕ u moves d into the new frame).
+                let (su, cu) = u.phi.sin_cos();
+                let ad = Matrix3::new(
+                    cu,
+                    su,
+                    cu * -u.y + su * u.x,
+                    -su,
+                    cu,
+                    -su * -u.y + cu * u.x,
+                    0.0,
+                    0.0,
+                    1.0,
+                );
+                let x0 = x_kp.compose(&u);
+                let q0 = ad * c_kp * ad.transpose() + q;
+                if let Ok(m) = matcher.align(r, &scan_pts, &x0, Some(&q0)) {
+                    let inc = x_kp.relative(&m.x_ab);
+                    let d = inc.x.hypot(inc.y);
+                    let st =
+                        opts.icp_sigma_translation_per_metre * d + opts.icp_sigma_translation_floor;
+                    let sr = opts.icp_sigma_rotation_per_radian * inc.phi.abs()
+                        + opts.icp_sigma_rotation_floor;
+                    // The increment's covariance: that of one match (the keyframe's own
+                    // error is common to consecutive matches and cancels in their increment).
+                    let c_inc = if x_kp.x.hypot(x_kp.y) < 1e-12 && x_kp.phi.abs() < 1e-12 {
+                        m.cov
+                    } else {
+                        (m.cov + ad * c_kp * ad.transpose()) * 0.5
+                    };
+                    u = inc;
+                    q = c_inc + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
+                    matched = Some((m.x_ab, m.cov));
+                }
+            }
             // The corrected prediction: align the scan to the map from the odometric
             // prediction, with the increment's covariance as the prior.
             if opts.align
@@ -469,10 +585,30 @@ pub fn run_with_progress(
                 }
             }
             map.predict(u, q).map_err(|e| err(&e))?;
+            matched_now = matched;
             previous_u = match kind {
                 Increment::Odometry => odometry_increment(ds, k).0,
                 Increment::Replaced => previous_u,
             };
+        }
+        if opts.scan_match && !scan_pts.is_empty() {
+            // Keep the keyframe while the robot is near it; otherwise this scan replaces it.
+            match (matched_now.take(), &mut reference) {
+                (Some((x, c)), Some(r))
+                    if x.x.hypot(x.y) < opts.keyframe_distance
+                        && x.phi.abs() < opts.keyframe_angle =>
+                {
+                    r.1 = x;
+                    r.2 = c;
+                }
+                _ => {
+                    reference = cps_laser::ReferenceScan::new(&scan_pts, &opts.icp)
+                        .ok()
+                        .map(|r| (r, Location::identity(), Matrix3::zeros()));
+                }
+            }
+        } else {
+            reference = None;
         }
         let mut record = LaserStep {
             step: k,
@@ -622,10 +758,18 @@ pub fn run_with_progress(
             }
             // New segments: unpaired, long enough, and not lying on an existing map segment
             // (a second copy of a wall would take the pairings of the first).
+            let x_now = map.robot();
+            let mut map_segs = Vec::new();
+            if opts.duplicate_distance > 0.0 {
+                for j in 0..map.len() {
+                    map_segs.push(map.segment(j).map_err(|e| err(&e))?);
+                }
+            }
             let new: Vec<ObservedEntity> = local
                 .iter()
                 .enumerate()
                 .filter(|(i, s)| pairing[*i].is_none() && s.length() >= opts.min_new_length)
+                .filter(|(_, s)| !duplicates_a_wall(&x_now, s, &map_segs, opts))
                 .map(|(_, s)| ObservedEntity::from_segment(s))
                 .collect::<Result<_, _>>()
                 .map_err(|e| err(&e))?;
