@@ -141,7 +141,7 @@ fn mapping_with_jcbb() {
     assert!(m.rms_error <= 0.15, "{}", m.rms_error);
     assert!(m.landmarks_mapped >= 12, "{}", m.landmarks_mapped);
     assert!(m.duplicates <= 4, "{}", m.duplicates);
-    // The robot's RMS is not a goal of map building (measured 0.43 m).
+    // The robot's RMS is not a goal of map building (measured 0.29 m).
     assert!(ev.estimate.rms_position <= 0.6);
     assert!(
         m.map
@@ -171,12 +171,17 @@ fn align_2d_recovers_a_rigid_motion() {
 /// Options overridden from the environment (for the documented studies): `CPS_MRCLAM_Q`
 /// (odometry noise scale), `CPS_MRCLAM_GATE` (α of the gate on the known pairings, 0 for
 /// none), `CPS_MRCLAM_W` (`w_scale,w_per_metre,w_bias`), `CPS_MRCLAM_FIT`
-/// (`from,to,window`: fit the odometry model on this log), `CPS_MRCLAM_SB` (bearing σ, rad).
+/// (`from,to,window[,lag]`: fit the odometry model on this log, the per-radian heading variance kept at least the default's), `CPS_MRCLAM_SB` (bearing σ, rad), `CPS_MRCLAM_SR`, `CPS_MRCLAM_SRR` (range σ, m, and per metre),
+/// `CPS_MRCLAM_VPR` (heading variance per radian), `CPS_MRCLAM_BW` (burst window, s),
+/// `CPS_MRCLAM_MARGIN`, `CPS_MRCLAM_AMB` (ambiguity margin and α, 0 for no refusal).
 fn env_options(ds: &Dataset, mut o: LandmarkOptions) -> LandmarkOptions {
     if let Ok(f) = std::env::var("CPS_MRCLAM_FIT") {
         let v: Vec<f64> = f.split(',').map(|x| x.parse().unwrap()).collect();
+        let vpr = o.odometry.var_phi_per_radian;
+        let lag = v.get(3).copied().unwrap_or(0.2);
         o.odometry =
-            cps::experiments::landmarks::OdometryModel::fit(ds, v[0], v[1], v[2], 0.2).unwrap();
+            cps::experiments::landmarks::OdometryModel::fit(ds, v[0], v[1], v[2], lag).unwrap();
+        o.odometry.var_phi_per_radian = o.odometry.var_phi_per_radian.max(vpr);
         eprintln!("fitted {:?}", o.odometry);
     }
     let get = |k: &str| std::env::var(k).ok().map(|v| v.parse::<f64>().unwrap());
@@ -203,6 +208,12 @@ fn env_options(ds: &Dataset, mut o: LandmarkOptions) -> LandmarkOptions {
     }
     if let Some(a) = get("CPS_MRCLAM_AMB") {
         o.ambiguity_alpha = (a > 0.0).then_some(a);
+    }
+    if let Some(r) = get("CPS_MRCLAM_SR") {
+        o.range_sigma = Some(r);
+    }
+    if let Some(r) = get("CPS_MRCLAM_SRR") {
+        o.range_sigma_per_metre = r;
     }
     if let Some(b) = get("CPS_MRCLAM_SB") {
         o.bearing_sigma = Some(b);

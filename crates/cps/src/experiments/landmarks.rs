@@ -92,10 +92,13 @@ pub struct LandmarkOptions {
     /// manifest's 0.007 the known-association NEES on the whole robot-3 log is 6.1, with
     /// 0.01 it is 4.1 (RMS unchanged).
     pub bearing_sigma: Option<f64>,
-    /// σ of a range (m); `None` takes the manifest's. Default `None`.
+    /// σ of a range (m); `None` takes the manifest's (0.13 m for MRCLAM). Default `None`.
     pub range_sigma: Option<f64>,
     /// A range σ proportional to the range (fraction, ≥ 0), added in quadrature to
     /// `range_sigma`: MRCLAM's ranges carry per-landmark biases up to 4 %. Default 0.03.
+    /// (On the whole robot-3 log, range–bearing localization is more consistent with
+    /// 0.2 m ⊕ 8 %: known association NEES 15 → 5.7, RMS 0.20 → 0.15 m; JCBB 0.18 → 0.15 m;
+    /// but map building is worse with it: 0.10 → 0.11–0.23 m on the subset.)
     pub range_sigma_per_metre: f64,
     /// The odometry model (lag, systematic correction, noise). Default: calibrated on the
     /// first 200 s of MRCLAM dataset 6, robot 3 ([`OdometryModel`]).
@@ -1163,8 +1166,22 @@ pub fn run_mapping(ds: &Dataset, opts: &LandmarkOptions) -> Result<MappingResult
                 let h = jcbb(&compat, &p, &gate, &JcbbOptions::default())
                     .map_err(|e| err(&e))?
                     .hypothesis;
-                pairs = h.pairs().into_iter().map(|(i, j)| (i, near[j])).collect();
-                // Unpaired sightings: new features only if compatible with nothing at the
+                let mut hp = h.pairs();
+                if let Some(a) = opts.ambiguity_alpha {
+                    let amb = ChiSquareGate::new(a).map_err(|e| err(&e))?;
+                    let amb_compat =
+                        CompatibilityMatrix::compute(&model, &p, &amb).map_err(|e| err(&e))?;
+                    hp = unambiguous_pairs(
+                        &amb_compat,
+                        &p,
+                        &amb,
+                        &hp,
+                        opts.ambiguity_margin,
+                        opts.ambiguity_max_nodes,
+                    );
+                }
+                pairs = hp.into_iter().map(|(i, j)| (i, near[j])).collect();
+                // Unpaired sightings (the refused ones are compatible, so never new): new features only if compatible with nothing at the
                 // wide gate.
                 let wide_compat =
                     CompatibilityMatrix::compute_for(&model, &p, &wide, &h.unpaired())
