@@ -103,10 +103,11 @@ pub struct LandmarkOptions {
     /// The odometry model (lag, systematic correction, noise). Default: calibrated on the
     /// first 200 s of MRCLAM dataset 6, robot 3 ([`OdometryModel`]).
     pub odometry: OdometryModel,
-    /// Factor on the odometry covariance (≥ 0). Default 2: the fitted variances grow with
-    /// the fitting window (correlated errors), and the sighting gaps (up to 55 s) are longer
-    /// than the 10 s windows of the fit; with 1 the known-association NEES on the whole
-    /// robot-3 log is 8.7, with 2 it is 4.1.
+    /// Factor on the odometry covariance (≥ 0). Default 2.5, chosen on the whole robot-3
+    /// log for a consistent known-association run (mean NEES 8.7 at 1, 3.3 at 2, 3.0 at
+    /// 2.5, 2.8 at 3; bounds 2.91–3.09): the fitted variances grow with the fitting window
+    /// (correlated errors), and the sighting gaps (up to 55 s) are longer than the 10 s
+    /// windows of the fit.
     pub odometry_noise_scale: f64,
     /// Landmarks farther than this from the sensor (m) are not candidates. Default 8 m.
     pub max_range: f64,
@@ -150,7 +151,7 @@ impl Default for LandmarkOptions {
             range_sigma: None,
             range_sigma_per_metre: 0.03,
             odometry: OdometryModel::default(),
-            odometry_noise_scale: 2.0,
+            odometry_noise_scale: 2.5,
             max_range: 8.0,
             half_fov: 0.65,
             new_feature_alpha: 1e-4,
