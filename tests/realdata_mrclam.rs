@@ -94,10 +94,23 @@ fn range_bearing_known_association() {
 /// Measured on the subset: 0.066 m, 0 wrong of 589 pairings (bearing-only), 0.070 m, 0 of
 /// 590 (range–bearing); ambiguous pairings (a rival hypothesis as large) are refused, so
 /// about 60 % of the sightings are fused.
+/// The unique-candidate strategy (the paper's rounds, then the same rule for the joint
+/// hypothesis of a burst) is held to the same goals.
 #[test]
-fn jcbb_association() {
-    for mode in [LandmarkMode::BearingOnly, LandmarkMode::RangeBearing] {
-        let (wrong, ev) = run(mode, LandmarkAssociation::Jcbb);
+fn jcbb_and_unique_candidate_association() {
+    for (mode, assoc) in [
+        (LandmarkMode::BearingOnly, LandmarkAssociation::Jcbb),
+        (LandmarkMode::RangeBearing, LandmarkAssociation::Jcbb),
+        (
+            LandmarkMode::BearingOnly,
+            LandmarkAssociation::UniqueCandidate,
+        ),
+        (
+            LandmarkMode::RangeBearing,
+            LandmarkAssociation::UniqueCandidate,
+        ),
+    ] {
+        let (wrong, ev) = run(mode, assoc);
         assert!(
             ev.estimate.rms_position <= 0.15,
             "{mode:?} {}",

@@ -909,38 +909,69 @@ fn localization_pairs(
     let pairs: Vec<(usize, usize)> = match opts.association {
         LandmarkAssociation::UniqueCandidate => {
             let mut uc = UniqueCandidate::new(obs.len(), features.len());
-            let mut fused = Vec::new();
+            let mut fused: Vec<(usize, usize)> = Vec::new();
+            let (mut obs_done, mut feat_used) = (vec![false; obs.len()], vec![false; near.len()]);
             loop {
                 let model = model_at(eif.robot())?;
                 let p = to_dyn(&eif.cov());
-                let remaining = uc.remaining_observations();
-                let compat = CompatibilityMatrix::compute_for(&model, &p, gate, &remaining)?;
-                let round = uc.round(&compat, &p, gate)?;
-                if round.pairs.is_empty() {
+                let remaining: Vec<usize> = uc
+                    .remaining_observations()
+                    .into_iter()
+                    .filter(|&i| !obs_done[i])
+                    .collect();
+                if remaining.is_empty() {
                     break;
                 }
-                // The round's pairings are unique one by one; a rival joint hypothesis of the
-                // burst (e.g. every sighting shifted by one landmark) still refuses them.
-                let pairs = match opts.ambiguity_alpha {
-                    Some(a) => {
-                        let wide = ChiSquareGate::new(a)?;
-                        let wide_compat =
-                            CompatibilityMatrix::compute_for(&model, &p, &wide, &remaining)?;
-                        unambiguous_pairs(
-                            &wide_compat,
-                            &p,
-                            &wide,
-                            &round.pairs,
-                            opts.ambiguity_margin,
-                            opts.ambiguity_max_nodes,
-                        )
-                    }
-                    None => round.pairs.clone(),
+                let compat = CompatibilityMatrix::compute_for(&model, &p, gate, &remaining)?;
+                let rivals = |pairs: Vec<(usize, usize)>| -> Result<_, Box<dyn std::error::Error>> {
+                    Ok(match opts.ambiguity_alpha {
+                        Some(a) if !pairs.is_empty() => {
+                            let wide = ChiSquareGate::new(a)?;
+                            let wide_compat =
+                                CompatibilityMatrix::compute_for(&model, &p, &wide, &remaining)?;
+                            unambiguous_pairs(
+                                &wide_compat,
+                                &p,
+                                &wide,
+                                &pairs,
+                                opts.ambiguity_margin,
+                                opts.ambiguity_max_nodes,
+                            )
+                        }
+                        _ => pairs,
+                    })
                 };
+                // The paper's rule: the sightings with a single compatible landmark; their
+                // pairings are unique one by one, and a rival joint hypothesis of the burst
+                // (e.g. every sighting shifted by one landmark) still refuses them.
+                let round = uc.round(&compat, &p, gate)?;
+                let single: Vec<(usize, usize)> = round
+                    .pairs
+                    .into_iter()
+                    .filter(|&(_, j)| !feat_used[j])
+                    .collect();
+                let mut pairs = rivals(single)?;
+                if pairs.is_empty() {
+                    // No single sighting is unique (landmarks in clusters 0.2 m apart): the
+                    // same rule for the burst as a whole — the pairings that every jointly
+                    // compatible hypothesis as large as the best one shares.
+                    let best: Vec<(usize, usize)> =
+                        jcbb(&compat, &p, gate, &JcbbOptions::default())?
+                            .hypothesis
+                            .pairs()
+                            .into_iter()
+                            .filter(|&(_, j)| !feat_used[j])
+                            .collect();
+                    pairs = rivals(best)?;
+                }
                 if pairs.is_empty() {
                     break;
                 }
                 fuse(eif, &pairs, &near)?;
+                for &(i, j) in &pairs {
+                    obs_done[i] = true;
+                    feat_used[j] = true;
+                }
                 fused.extend(pairs);
             }
             fused
