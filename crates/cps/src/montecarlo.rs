@@ -16,15 +16,23 @@
 //! `ε̄_k` inside the band at about 95 % of the steps; `ε̄_k` above the band means the
 //! covariance is too small for the actual errors (over-confident), below it too large.
 //!
-//! The experiments record no innovations, so no NIS is computed here (see
-//! `docs/montecarlo.md`).
+//! **NIS.** Each experiment records, per step, the joint NIS `ν̂ᵀ S⁻¹ ν̂` of the pairings it
+//! fused and its dimension m (`crate::eval::Innovation`; m varies from run to run). Per
+//! step the runs that updated are pooled: `Σᵢ NISᵢ ~ χ²(Σᵢ mᵢ)` for a consistent filter
+//! with right pairings, so the report gives `Σ NIS / Σ m` ("NIS per dof", 1 if consistent)
+//! with the χ²(Σ m) 95 % quantiles divided alike; the overall ANIS pools every step of
+//! every run the same way. NIS above its band means the innovations are larger than the
+//! filter's S (over-confident prediction, wrong pairings, or too small a sensor noise);
+//! below, S too large. JCBB accepts only jointly compatible hypotheses, so the NIS is
+//! truncated at the gate (χ²(m) at α = 0.01) and a little below 1 even for a perfect
+//! filter.
 
 use std::path::Path;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::eval::{chi2_mean_bounds, evaluate};
+use crate::eval::{Innovation, chi2_mean_bounds, evaluate};
 use crate::experiments::{laser_ekf, monocular_eif};
 use crate::io::{OutputError, write_atomic, write_json};
 use crate::plot::{Panel, PanelsFigure, Rgb, Series, render_panels};
@@ -82,6 +90,14 @@ pub struct StepConsistency {
     pub rms_heading: f64,
     /// Mean heading σ the filter reports (rad).
     pub mean_sigma_heading: f64,
+    /// Runs that fused at least one pairing at this step (and so have a NIS).
+    pub nis_runs: usize,
+    /// Σ of the innovation dimensions over those runs.
+    pub nis_dof: usize,
+    /// `Σ NIS / Σ dof` over those runs (1 for a consistent filter; NaN without updates).
+    pub nis_per_dof: f64,
+    /// 95 % interval of `Σ NIS / Σ dof`: the χ²(Σ dof) quantiles divided by Σ dof.
+    pub nis_bounds: (f64, f64),
 }
 
 /// The consistency of one experiment over all runs.
@@ -107,7 +123,29 @@ pub struct ExperimentConsistency {
     pub run_mean_nees: Vec<f64>,
     /// Per run: RMS position error (m).
     pub run_rms_position: Vec<f64>,
+    /// Overall average NIS per degree of freedom, `Σ NIS / Σ dof` over all runs and steps.
+    pub anis: f64,
+    /// 95 % interval of [`ExperimentConsistency::anis`] (χ²(Σ dof) quantiles / Σ dof).
+    pub anis_bounds: (f64, f64),
+    /// Σ dof of all the updates.
+    pub nis_dof: usize,
+    /// Share of the steps with updates whose NIS per dof lies inside its band.
+    pub nis_steps_inside: f64,
+    /// Share of the steps with updates whose NIS per dof lies above its band.
+    pub nis_steps_above: f64,
+    /// Share of the steps with updates whose NIS per dof lies below its band.
+    pub nis_steps_below: f64,
+    /// Per run: `Σ NIS / Σ dof` over its steps (seed order; NaN without updates).
+    pub run_nis_per_dof: Vec<f64>,
+    /// Runs whose mean NEES lies above the single-run 95 % bound (`χ²(3K)/K`).
+    pub runs_above_bound: usize,
+    /// Runs that diverged: RMS position error above [`DIVERGED_RMS`].
+    pub runs_diverged: usize,
 }
+
+/// The RMS position error (m) above which a run counts as diverged (five times the
+/// project's 1 cm accuracy goal for the monocular EIF on the lab).
+pub const DIVERGED_RMS: f64 = 0.05;
 
 /// The whole study.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -126,34 +164,68 @@ pub struct MonteCarloReport {
     pub monocular_eif: Option<ExperimentConsistency>,
 }
 
-/// Per-step errors of one run: (step, NEES, position error, position σ, heading error,
-/// heading σ).
-type RunSteps = Vec<(usize, Option<f64>, f64, f64, f64, f64)>;
+/// One step of one run.
+#[derive(Debug, Clone, Copy)]
+struct StepSample {
+    step: usize,
+    nees: Option<f64>,
+    /// Position error and σ (m), heading error and σ (rad).
+    e_pos: f64,
+    s_pos: f64,
+    e_hdg: f64,
+    s_hdg: f64,
+    innovation: Option<Innovation>,
+}
 
-fn run_steps(est: &[crate::eval::StepEstimate]) -> RunSteps {
+/// Per-step samples of one run.
+type RunSteps = Vec<StepSample>;
+
+/// The samples of a run from its estimates and, per step index, its update's innovation.
+fn run_steps(
+    est: &[crate::eval::StepEstimate],
+    innovations: &std::collections::BTreeMap<usize, Innovation>,
+) -> RunSteps {
     evaluate(est)
         .map(|ev| {
             ev.steps
                 .iter()
-                .map(|s| {
-                    (
-                        s.step,
-                        s.nees,
-                        s.error[0].hypot(s.error[1]),
-                        s.sigma[0].hypot(s.sigma[1]),
-                        s.error[2].abs(),
-                        s.sigma[2],
-                    )
+                .map(|s| StepSample {
+                    step: s.step,
+                    nees: s.nees,
+                    e_pos: s.error[0].hypot(s.error[1]),
+                    s_pos: s.sigma[0].hypot(s.sigma[1]),
+                    e_hdg: s.error[2].abs(),
+                    s_hdg: s.sigma[2],
+                    innovation: innovations.get(&s.step).copied(),
                 })
                 .collect()
         })
         .unwrap_or_default()
 }
 
+fn laser_innovations(
+    r: &laser_ekf::LaserEkfResult,
+) -> std::collections::BTreeMap<usize, Innovation> {
+    r.steps
+        .iter()
+        .filter_map(|s| s.innovation.map(|i| (s.step, i)))
+        .collect()
+}
+
+fn monocular_innovations(
+    r: &monocular_eif::MonocularEifResult,
+) -> std::collections::BTreeMap<usize, Innovation> {
+    r.steps
+        .iter()
+        .filter_map(|s| s.innovation.map(|i| (s.step, i)))
+        .collect()
+}
+
 fn one_run(
     scenario: &cps_sim::Scenario,
     seed: u64,
     laser_only: bool,
+    mono: &monocular_eif::MonocularEifOptions,
 ) -> Result<(RunSteps, Option<RunSteps>), MonteCarloError> {
     let sim_err = |e: cps_sim::SimError| MonteCarloError::Simulation {
         seed,
@@ -170,7 +242,7 @@ fn one_run(
         let ds = cps_sim::to_dataset(&exp);
         let l = laser_ekf::run(&ds, &laser_ekf::LaserEkfOptions::default())
             .map_err(|e| exp_err("laser_ekf", e))?;
-        return Ok((run_steps(&l.estimates), None));
+        return Ok((run_steps(&l.estimates, &laser_innovations(&l)), None));
     }
     let exp = cps_sim::simulate(scenario, seed).map_err(sim_err)?;
     let tmp = TempDir::new(seed).map_err(|e| MonteCarloError::TempDir {
@@ -180,13 +252,11 @@ fn one_run(
     let ds = cps_sim::write_dataset(&exp, tmp.path()).map_err(sim_err)?;
     let l = laser_ekf::run(&ds, &laser_ekf::LaserEkfOptions::default())
         .map_err(|e| exp_err("laser_ekf", e))?;
-    let m = monocular_eif::run(
-        &ds,
-        tmp.path(),
-        &monocular_eif::MonocularEifOptions::default(),
-    )
-    .map_err(|e| exp_err("monocular_eif", e))?;
-    Ok((run_steps(&l.estimates), Some(run_steps(&m.estimates))))
+    let m = monocular_eif::run(&ds, tmp.path(), mono).map_err(|e| exp_err("monocular_eif", e))?;
+    Ok((
+        run_steps(&l.estimates, &laser_innovations(&l)),
+        Some(run_steps(&m.estimates, &monocular_innovations(&m))),
+    ))
 }
 
 /// A run's dataset directory, removed when dropped (`tempfile` is only a dev-dependency of
@@ -216,36 +286,59 @@ impl Drop for TempDir {
 
 fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
     use std::collections::BTreeMap;
-    // step → (Σ nees, n nees, Σ e², Σ σ, Σ eφ², Σ σφ, n)
-    let mut acc: BTreeMap<usize, [f64; 7]> = BTreeMap::new();
+    // step → (Σ nees, n nees, Σ e², Σ σ, Σ eφ², Σ σφ, n, Σ nis, Σ dof, n nis)
+    let mut acc: BTreeMap<usize, [f64; 10]> = BTreeMap::new();
     let mut all = (0.0, 0usize);
+    let mut all_nis = (0.0, 0usize);
     let mut run_mean_nees = Vec::with_capacity(runs.len());
     let mut run_rms_position = Vec::with_capacity(runs.len());
+    let mut run_nis_per_dof = Vec::with_capacity(runs.len());
+    let mut runs_above_bound = 0;
+    let mut runs_diverged = 0;
     for r in runs {
         let (mut s, mut n, mut sp) = (0.0, 0usize, 0.0);
-        for &(step, nees, ep, sgp, eh, sgh) in r.iter() {
-            let a = acc.entry(step).or_insert([0.0; 7]);
-            if let Some(v) = nees {
+        let (mut sn, mut sd) = (0.0, 0usize);
+        for x in r.iter() {
+            let a = acc.entry(x.step).or_insert([0.0; 10]);
+            if let Some(v) = x.nees {
                 a[0] += v;
                 a[1] += 1.0;
                 s += v;
                 n += 1;
             }
-            a[2] += ep * ep;
-            a[3] += sgp;
-            a[4] += eh * eh;
-            a[5] += sgh;
+            a[2] += x.e_pos * x.e_pos;
+            a[3] += x.s_pos;
+            a[4] += x.e_hdg * x.e_hdg;
+            a[5] += x.s_hdg;
             a[6] += 1.0;
-            sp += ep * ep;
+            sp += x.e_pos * x.e_pos;
+            if let Some(i) = x.innovation.filter(|i| i.dof > 0 && i.nis.is_finite()) {
+                a[7] += i.nis;
+                a[8] += i.dof as f64;
+                a[9] += 1.0;
+                sn += i.nis;
+                sd += i.dof;
+            }
         }
         all.0 += s;
         all.1 += n;
-        run_mean_nees.push(if n > 0 { s / n as f64 } else { f64::NAN });
-        run_rms_position.push(if r.is_empty() {
+        all_nis.0 += sn;
+        all_nis.1 += sd;
+        let mean = if n > 0 { s / n as f64 } else { f64::NAN };
+        if n > 0 && mean > chi2_mean_bounds(3, n, 0.95).1 {
+            runs_above_bound += 1;
+        }
+        run_mean_nees.push(mean);
+        let rms = if r.is_empty() {
             f64::NAN
         } else {
             (sp / r.len() as f64).sqrt()
-        });
+        };
+        if rms > DIVERGED_RMS {
+            runs_diverged += 1;
+        }
+        run_rms_position.push(rms);
+        run_nis_per_dof.push(if sd > 0 { sn / sd as f64 } else { f64::NAN });
     }
     let steps: Vec<StepConsistency> = acc
         .into_iter()
@@ -260,6 +353,10 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
                 mean_sigma_position: a[3] / a[6],
                 rms_heading: (a[4] / a[6]).sqrt(),
                 mean_sigma_heading: a[5] / a[6],
+                nis_runs: a[9] as usize,
+                nis_dof: a[8] as usize,
+                nis_per_dof: if a[8] > 0.0 { a[7] / a[8] } else { f64::NAN },
+                nis_bounds: nis_bounds(a[8] as usize),
             }
         })
         .collect();
@@ -269,6 +366,14 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
     let steps_inside = share(&|s| s.anees >= s.bounds.0 && s.anees <= s.bounds.1);
     let steps_above = share(&|s| s.anees > s.bounds.1);
     let steps_below = share(&|s| s.anees < s.bounds.0);
+    let with_nis = steps.iter().filter(|s| s.nis_dof > 0).count().max(1) as f64;
+    let nis_share = |f: &dyn Fn(&StepConsistency) -> bool| {
+        steps.iter().filter(|s| s.nis_dof > 0 && f(s)).count() as f64 / with_nis
+    };
+    let nis_steps_inside =
+        nis_share(&|s| s.nis_per_dof >= s.nis_bounds.0 && s.nis_per_dof <= s.nis_bounds.1);
+    let nis_steps_above = nis_share(&|s| s.nis_per_dof > s.nis_bounds.1);
+    let nis_steps_below = nis_share(&|s| s.nis_per_dof < s.nis_bounds.0);
     ExperimentConsistency {
         experiment: experiment.into(),
         runs: runs.len(),
@@ -284,6 +389,28 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
         steps_below,
         run_mean_nees,
         run_rms_position,
+        anis: if all_nis.1 > 0 {
+            all_nis.0 / all_nis.1 as f64
+        } else {
+            f64::NAN
+        },
+        anis_bounds: nis_bounds(all_nis.1),
+        nis_dof: all_nis.1,
+        nis_steps_inside,
+        nis_steps_above,
+        nis_steps_below,
+        run_nis_per_dof,
+        runs_above_bound,
+        runs_diverged,
+    }
+}
+
+/// The 95 % interval of `Σ NIS / Σ dof` for `dof` pooled degrees of freedom (NaN for 0).
+fn nis_bounds(dof: usize) -> (f64, f64) {
+    if dof == 0 {
+        (f64::NAN, f64::NAN)
+    } else {
+        chi2_mean_bounds(1, dof, 0.95)
     }
 }
 
@@ -298,12 +425,32 @@ pub fn run(
     first_seed: u64,
     laser_only: bool,
 ) -> Result<MonteCarloReport, MonteCarloError> {
+    run_with(
+        scenario,
+        runs,
+        first_seed,
+        laser_only,
+        &monocular_eif::MonocularEifOptions::default(),
+    )
+}
+
+/// [`run`] with the monocular EIF's options given (the laser EKF keeps its defaults).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with(
+    scenario: &cps_sim::Scenario,
+    runs: usize,
+    first_seed: u64,
+    laser_only: bool,
+    mono: &monocular_eif::MonocularEifOptions,
+) -> Result<MonteCarloReport, MonteCarloError> {
     if runs == 0 {
         return Err(MonteCarloError::NoRuns);
     }
     let results: Vec<(RunSteps, Option<RunSteps>)> = (0..runs as u64)
         .into_par_iter()
-        .map(|i| one_run(scenario, first_seed.wrapping_add(i), laser_only))
+        .map(|i| one_run(scenario, first_seed.wrapping_add(i), laser_only, mono))
         .collect::<Result<_, _>>()?;
     let laser: Vec<&RunSteps> = results.iter().map(|r| &r.0).collect();
     let mono: Vec<&RunSteps> = results.iter().filter_map(|r| r.1.as_ref()).collect();
@@ -351,6 +498,29 @@ fn figure(report: &MonteCarloReport) -> PanelsFigure {
             ],
         });
         panels.push(Panel {
+            y_label: format!("{}: NIS per dof", c.experiment),
+            series: vec![
+                Series {
+                    label: "sum of NIS / sum of dof over the runs that updated".into(),
+                    points: pts(&|s| s.nis_per_dof),
+                    color,
+                    thin: false,
+                },
+                Series {
+                    label: "95% chi2 bounds".into(),
+                    points: pts(&|s| s.nis_bounds.1),
+                    color: Rgb(120, 120, 120),
+                    thin: true,
+                },
+                Series {
+                    label: String::new(),
+                    points: pts(&|s| s.nis_bounds.0),
+                    color: Rgb(120, 120, 120),
+                    thin: true,
+                },
+            ],
+        });
+        panels.push(Panel {
             y_label: format!("{}: position (m)", c.experiment),
             series: vec![
                 Series {
@@ -381,7 +551,7 @@ fn figure(report: &MonteCarloReport) -> PanelsFigure {
         panels,
         size: (
             1000,
-            300 * (1 + u32::from(report.monocular_eif.is_some())) + 200,
+            450 * (1 + u32::from(report.monocular_eif.is_some())) + 200,
         ),
     }
 }
@@ -400,7 +570,8 @@ pub fn markdown(report: &MonteCarloReport) -> String {
     );
     let _ = writeln!(
         s,
-        "| experiment | ANEES | 95% bounds | verdict | steps inside band | above | below | median run NEES |\n|---|---|---|---|---|---|---|---|"
+        "| experiment | ANEES | 95% bounds | verdict | steps inside band | above | below | median run NEES | runs above their bound | runs diverged (RMS > {:.0} cm) |\n|---|---|---|---|---|---|---|---|---|---|",
+        100.0 * DIVERGED_RMS
     );
     for c in std::iter::once(&report.laser_ekf).chain(report.monocular_eif.as_ref()) {
         let mut v = c.run_mean_nees.clone();
@@ -416,7 +587,7 @@ pub fn markdown(report: &MonteCarloReport) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {:.3} | [{:.3}, {:.3}] | {} | {:.1} % | {:.1} % | {:.1} % | {:.3} |",
+            "| {} | {:.3} | [{:.3}, {:.3}] | {} | {:.1} % | {:.1} % | {:.1} % | {:.3} | {} | {} |",
             c.experiment,
             c.anees,
             c.anees_bounds.0,
@@ -425,6 +596,31 @@ pub fn markdown(report: &MonteCarloReport) -> String {
             100.0 * c.steps_inside,
             100.0 * c.steps_above,
             100.0 * c.steps_below,
+            med,
+            c.runs_above_bound,
+            c.runs_diverged
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nNIS (joint, per update; pooled as Σ NIS / Σ dof):\n\n| experiment | ANIS per dof | 95% bounds | Σ dof | steps inside band | above | below | median run NIS/dof |\n|---|---|---|---|---|---|---|---|"
+    );
+    for c in std::iter::once(&report.laser_ekf).chain(report.monocular_eif.as_ref()) {
+        let mut v = c.run_nis_per_dof.clone();
+        v.retain(|x| x.is_finite());
+        v.sort_by(f64::total_cmp);
+        let med = v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | [{:.3}, {:.3}] | {} | {:.1} % | {:.1} % | {:.1} % | {:.3} |",
+            c.experiment,
+            c.anis,
+            c.anis_bounds.0,
+            c.anis_bounds.1,
+            c.nis_dof,
+            100.0 * c.nis_steps_inside,
+            100.0 * c.nis_steps_above,
+            100.0 * c.nis_steps_below,
             med
         );
     }
@@ -453,8 +649,17 @@ mod tests {
     #[test]
     fn aggregation_of_unit_nees_is_consistent() {
         // 40 runs × 30 steps of NEES exactly 3 (the χ²(3) mean) are consistent everywhere.
+        // NIS: every other step has an update of 2 dof with NIS 2 (its mean).
         let r: RunSteps = (0..30)
-            .map(|k| (k, Some(3.0), 0.1, 0.1, 0.01, 0.01))
+            .map(|k| StepSample {
+                step: k,
+                nees: Some(3.0),
+                e_pos: 0.1,
+                s_pos: 0.1,
+                e_hdg: 0.01,
+                s_hdg: 0.01,
+                innovation: (k % 2 == 0).then_some(Innovation { nis: 2.0, dof: 2 }),
+            })
             .collect();
         let runs: Vec<&RunSteps> = (0..40).map(|_| &r).collect();
         let c = consistency("x", &runs);
@@ -462,6 +667,232 @@ mod tests {
         assert!((c.anees - 3.0).abs() < 1e-12);
         assert!(c.anees_bounds.0 < 3.0 && c.anees_bounds.1 > 3.0);
         assert!((c.steps_inside - 1.0).abs() < 1e-12);
+        assert!((c.anis - 1.0).abs() < 1e-12);
+        assert_eq!(c.nis_dof, 40 * 15 * 2);
+        assert!(c.anis_bounds.0 < 1.0 && c.anis_bounds.1 > 1.0);
+        assert!((c.nis_steps_inside - 1.0).abs() < 1e-12);
+        assert_eq!(c.steps[0].nis_dof, 80);
+        assert!(c.steps[1].nis_per_dof.is_nan() && c.steps[1].nis_runs == 0);
+        assert_eq!(c.runs_above_bound, 0);
+        assert_eq!(c.runs_diverged, 40);
+    }
+
+    /// Diagnosis of the monocular EIF on some seeds (slow): per step the NEES, the rays, the
+    /// pairings and which of them are wrong by the simulator's truth (the ray's nearest
+    /// visible map edge at the true location). `MC_SEEDS=2,3 cargo test --release --lib
+    /// montecarlo::tests::diagnose -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "diagnosis, minutes in release"]
+    fn diagnose() {
+        let seeds: Vec<u64> = std::env::var("MC_SEEDS")
+            .unwrap_or_else(|_| "2,3".into())
+            .split(',')
+            .filter_map(|s| s.trim().parse().ok())
+            .collect();
+        let verbose = std::env::var("MC_VERBOSE").is_ok_and(|v| v == "1");
+        let sc = cps_sim::Scenario::cps_lab().unwrap();
+        for seed in seeds {
+            let exp = cps_sim::simulate(&sc, seed).unwrap();
+            let tmp = TempDir::new(seed).unwrap();
+            let ds = cps_sim::write_dataset(&exp, tmp.path()).unwrap();
+            let opts = diag_options();
+            let r = monocular_eif::run(&ds, tmp.path(), &opts).unwrap();
+            let ev = evaluate(&r.estimates).unwrap();
+            let cam = exp.cameras.iter().position(|c| c.name == r.camera).unwrap();
+            let pos = |id: u32| {
+                exp.map
+                    .edges
+                    .iter()
+                    .find(|e| e.id == id as usize)
+                    .map(|e| e.truth)
+            };
+            let (mut n_wrong, mut n_pairs, mut n_unmatched) = (0, 0, 0);
+            let (mut r2, mut nr, mut r_big) = (0.0, 0usize, 0usize);
+            println!(
+                "seed {seed}: mean NEES {:.2}, RMS {:.4} m",
+                ev.mean_nees, ev.estimate.rms_position
+            );
+            for (st, se) in r.steps.iter().zip(&ev.steps) {
+                let truth = exp.trajectory.steps[st.step].truth;
+                let x_wc = truth.compose(&st.x_rc);
+                // True bearing (robot frame) of each visible edge.
+                let vis: Vec<(u32, f64, f64)> = exp.visible_edges[st.step][cam]
+                    .iter()
+                    .map(|v| {
+                        let q = x_wc.inverse_transform_point(&exp.world.edges[v.edge].position);
+                        (
+                            v.edge as u32,
+                            cps_spmodel::normalize_angle(q.y.atan2(q.x) + st.x_rc.phi),
+                            v.range,
+                        )
+                    })
+                    .collect();
+                let mut line = String::new();
+                let mut wrong = 0;
+                for ray in &st.rays {
+                    let best = vis
+                        .iter()
+                        .map(|&(id, b, rg)| {
+                            (
+                                id,
+                                (cps_spmodel::normalize_angle(b - ray.bearing)).abs(),
+                                rg,
+                            )
+                        })
+                        .min_by(|a, b| a.1.total_cmp(&b.1));
+                    let true_id = best
+                        .filter(|b| b.1 < 4.0 * ray.sigma.max(0.002))
+                        .map(|b| b.0);
+                    if true_id.is_none() {
+                        n_unmatched += 1;
+                    }
+                    if let Some(p) = ray.paired_with {
+                        n_pairs += 1;
+                        if let (true, Some(v)) = (Some(p) == true_id, ray.residual_at_truth) {
+                            r2 += v * v;
+                            nr += 1;
+                            if v > 3.0 {
+                                r_big += 1;
+                            }
+                        }
+                        if Some(p) != true_id {
+                            wrong += 1;
+                            n_wrong += 1;
+                            let d = match (pos(p), true_id.and_then(pos)) {
+                                (Some(a), Some(b)) => (a - b).norm(),
+                                _ => f64::NAN,
+                            };
+                            line += &format!(
+                                " [ray {:.2}° σ {:.3}° → {p} (true {:?}, {:.2} m apart, {:.1}σ at truth)]",
+                                ray.bearing.to_degrees(),
+                                ray.sigma.to_degrees(),
+                                true_id,
+                                d,
+                                ray.residual_at_truth.unwrap_or(f64::NAN)
+                            );
+                        }
+                    }
+                }
+                let pred_err = truth.difference(&st.predicted);
+                if verbose || wrong > 0 || se.nees.unwrap_or(0.0) > 15.0 {
+                    println!(
+                        "  k {:2} nees {:8.2} err ({:+.4} {:+.4} {:+.3}°) σ ({:.4} {:.4} {:.3}°) pred err ({:+.3} {:+.3} {:+.2}°) pσφ {:.2}° rays {} vis {} cand {} compat {} amb {} paired {} wrong {} nis {:?} nodes {:?} {:?}{}",
+                        st.step,
+                        se.nees.unwrap_or(f64::NAN),
+                        se.error[0],
+                        se.error[1],
+                        se.error[2].to_degrees(),
+                        se.sigma[0],
+                        se.sigma[1],
+                        se.sigma[2].to_degrees(),
+                        pred_err[0],
+                        pred_err[1],
+                        pred_err[2].to_degrees(),
+                        st.predicted_sigma[2].to_degrees(),
+                        st.rays.len(),
+                        vis.len(),
+                        st.candidates,
+                        st.compatible,
+                        st.ambiguous,
+                        st.paired,
+                        wrong,
+                        st.innovation.map(|i| (format!("{:.2}", i.nis), i.dof)),
+                        st.jcbb_nodes,
+                        st.jcbb_complete,
+                        line
+                    );
+                }
+            }
+            println!(
+                "seed {seed}: {n_wrong} wrong of {n_pairs} pairings; {n_unmatched} rays without a visible map edge; right pairings: RMS residual at truth {:.2} σ, {r_big} of {nr} beyond 3σ",
+                (r2 / nr.max(1) as f64).sqrt()
+            );
+        }
+    }
+
+    /// Monocular options with overrides from the environment (diagnosis only).
+    fn diag_options() -> monocular_eif::MonocularEifOptions {
+        let mut o = monocular_eif::MonocularEifOptions::default();
+        let env = |k: &str| std::env::var(k).ok();
+        if let Some(v) = env("MC_NODES").and_then(|v| v.parse().ok()) {
+            o.jcbb.max_nodes = Some(v);
+        }
+        if let Some(v) = env("MC_PASSES").and_then(|v| v.parse().ok()) {
+            o.relinearized_passes = v;
+        }
+        if let Some(v) = env("MC_FULLROT") {
+            o.full_rotation_variance = v == "1";
+        }
+        if let Some(v) = env("MC_FLOOR_DEG").and_then(|v| v.parse::<f64>().ok()) {
+            o.bearing_sigma_floor = v.to_radians();
+        }
+        if let Some(v) = env("MC_ALPHA").and_then(|v| v.parse().ok()) {
+            o.alpha = v;
+        }
+        o
+    }
+
+    /// The odometry model against the simulator: per step the NEES of the increment's error
+    /// `d_u = ⊖u_odo ⊕ u_true` with the covariance the filters use, over `MC_RUNS` seeds.
+    #[test]
+    #[ignore = "diagnosis"]
+    #[allow(clippy::needless_range_loop)]
+    fn odometry_consistency() {
+        let runs: u64 = std::env::var("MC_RUNS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(50);
+        let sc = cps_sim::Scenario::cps_lab().unwrap();
+        let mut acc: Vec<[f64; 6]> = Vec::new();
+        for seed in 1..=runs {
+            let exp = cps_sim::simulate_laser_only(&sc, seed).unwrap();
+            let ds = cps_sim::to_dataset(&exp);
+            if acc.is_empty() {
+                acc = vec![[0.0; 6]; ds.steps()];
+            }
+            for k in 1..ds.steps() {
+                let (u, q) = crate::experiments::odometry_increment(&ds, k);
+                let t0 = exp.trajectory.steps[k - 1].truth;
+                let t1 = exp.trajectory.steps[k].truth;
+                let ut = t0.relative(&t1);
+                let d = u.relative(&ut);
+                let e = nalgebra::Vector3::new(d.x, d.y, d.phi);
+                let nees = e.dot(&(q.try_inverse().unwrap() * e));
+                let a = &mut acc[k];
+                a[0] += nees;
+                a[1] += d.phi;
+                a[2] += d.phi * d.phi;
+                a[3] += q[(2, 2)].sqrt();
+                a[4] += (d.x * d.x + d.y * d.y).sqrt();
+                a[5] += (q[(0, 0)] + q[(1, 1)]).sqrt();
+            }
+        }
+        let n = runs as f64;
+        let mut tot = 0.0;
+        for (k, a) in acc.iter().enumerate().skip(1) {
+            tot += a[0];
+            let u = exp_cmd(&sc, k);
+            println!(
+                "k {k:2} cmd {u} nees {:7.2}  mean eφ {:+.3}° rms eφ {:.3}° σφ {:.3}°  |exy| {:.4} σxy {:.4}",
+                a[0] / n,
+                (a[1] / n).to_degrees(),
+                (a[2] / n).sqrt().to_degrees(),
+                (a[3] / n).to_degrees(),
+                a[4] / n,
+                a[5] / n
+            );
+        }
+        println!(
+            "mean increment NEES {:.3}",
+            tot / (n * (acc.len() - 1) as f64)
+        );
+    }
+
+    fn exp_cmd(sc: &cps_sim::Scenario, k: usize) -> String {
+        let c = cps_sim::trajectory::nominal_commands(&sc.trajectory);
+        c.get(k - 1)
+            .map(|c| format!("({:+6.1}° {:.2} m)", c.rotation.to_degrees(), c.translation))
+            .unwrap_or_default()
     }
 
     /// The study itself (slow): `MC_RUNS=100 MC_OUT=out/mc [MC_LASER_ONLY=1] cargo test
@@ -477,7 +908,11 @@ mod tests {
         let laser_only = std::env::var("MC_LASER_ONLY").is_ok_and(|v| v == "1");
         let sc = cps_sim::Scenario::cps_lab().unwrap();
         let t = std::time::Instant::now();
-        let rep = run(&sc, runs, 1, laser_only).unwrap();
+        let first: u64 = std::env::var("MC_FIRST")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(1);
+        let rep = run_with(&sc, runs, first, laser_only, &diag_options()).unwrap();
         println!("{} runs in {:.1} s", runs, t.elapsed().as_secs_f64());
         write(Path::new(&out), &rep).unwrap();
         println!("{}", markdown(&rep));

@@ -17,7 +17,7 @@ use std::path::Path;
 
 use cps_association::{
     ChiSquareGate, CompatibilityMatrix, EntityModel, Hypothesis, JcbbOptions, MapFeature,
-    UniqueCandidate, jcbb, nearest_neighbour,
+    Termination, UniqueCandidate, jcbb, jcbb_relinearized, nearest_neighbour,
 };
 use cps_dataset::{CameraSensor, Dataset};
 use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
@@ -27,8 +27,11 @@ use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use super::{Association, ExperimentError, initial_location, odometry_increment, step_err, to_dyn};
-use crate::eval::{StepEstimate, robot_covariance_world};
+use super::{
+    Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
+    odometry_noise, step_err, to_dyn,
+};
+use crate::eval::{Innovation, StepEstimate, robot_covariance_world};
 
 /// Options of the monocular experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -59,6 +62,17 @@ pub struct MonocularEifOptions {
     pub edges: EdgeOptions,
     /// Iterated EIF options.
     pub iterated: IteratedOptions,
+    /// JCBB search budget and order.
+    pub jcbb: JcbbOptions,
+    /// Extra JCBB passes re-linearised at the estimate corrected by the previous pass's
+    /// hypothesis (`cps_association::jcbb_relinearized`); 0 for plain JCBB.
+    pub relinearized_passes: usize,
+    /// Put the full per-metre and floor rotation variance of the dataset's odometry model on
+    /// *each* of the two rotations of the rotate–translate–rotate model (the shared
+    /// [`super::odometry_covariance`] gives each half the σ, so a straight step's heading
+    /// variance is half of what the coefficients state; measured on the simulator, see
+    /// docs/montecarlo.md).
+    pub full_rotation_variance: bool,
 }
 
 impl Default for MonocularEifOptions {
@@ -77,6 +91,9 @@ impl Default for MonocularEifOptions {
                 max_iterations: 20,
                 tolerance: 1e-7,
             },
+            jcbb: JcbbOptions::default(),
+            relinearized_passes: 0,
+            full_rotation_variance: true,
         }
     }
 }
@@ -118,12 +135,27 @@ pub struct MonocularStep {
     pub suspect: usize,
     /// The predicted location before fusion.
     pub predicted: Location,
+    /// Standard deviations (x, y, φ; world frame) of the prediction.
+    #[serde(default)]
+    pub predicted_sigma: [f64; 3],
     /// The estimate after fusion.
     pub estimate: Location,
     /// The camera's location on the robot.
     pub x_rc: Location,
     /// The rays.
     pub rays: Vec<RayRecord>,
+    /// The joint NIS of the pairings fused at the step, at the prior linearisation point
+    /// (see [`joint_innovation`]); with the unique-candidate rounds, the sum over the rounds
+    /// (each round's innovation is independent of the previous ones). `None` when nothing
+    /// was fused.
+    #[serde(default)]
+    pub innovation: Option<Innovation>,
+    /// JCBB: interpretation-tree nodes visited (`None` for the other strategies).
+    #[serde(default)]
+    pub jcbb_nodes: Option<u64>,
+    /// JCBB: whether the search completed within its budget.
+    #[serde(default)]
+    pub jcbb_complete: Option<bool>,
 }
 
 /// The result of the monocular experiment.
@@ -257,10 +289,20 @@ pub fn run_with_progress(
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         if k > 0 {
-            let (u, q) = odometry_increment(ds, k);
+            let (u, q) = if opts.full_rotation_variance {
+                let mut n = odometry_noise(ds);
+                n.rotation_per_metre *= std::f64::consts::SQRT_2;
+                n.rotation_floor *= std::f64::consts::SQRT_2;
+                let (u, _) = odometry_increment(ds, k);
+                (u, odometry_covariance(&u, &n))
+            } else {
+                odometry_increment(ds, k)
+            };
             eif.predict(u, q).map_err(|e| err(&e))?;
         }
         let predicted = eif.robot();
+        let pc = robot_covariance_world(&predicted, &eif.cov());
+        let predicted_sigma = [pc[(0, 0)].sqrt(), pc[(1, 1)].sqrt(), pc[(2, 2)].sqrt()];
         let truth = ds.trajectory[k].truth;
         let mut rays: Vec<UncertainLocation> = Vec::new();
         let mut n_edges = 0;
@@ -317,8 +359,11 @@ pub fn run_with_progress(
         let mut paired = 0;
         let mut compatible = 0;
         let mut ambiguous = 0;
+        let mut innovation: Option<Innovation> = None;
+        let mut jcbb_nodes = None;
+        let mut jcbb_complete = None;
         if !rays.is_empty() && !features.is_empty() {
-            let fuse =
+            let mut fuse =
                 |eif: &mut RobotEif, pairs: &[(usize, usize)]| -> Result<(), ExperimentError> {
                     let obs: Vec<MapPairingObs> = pairs
                         .iter()
@@ -330,7 +375,13 @@ pub fn run_with_progress(
                             })
                         })
                         .collect::<Result<_, ExperimentError>>()?;
+                    let inn = joint_innovation(eif, &obs).map_err(|e| err(&e))?;
                     eif.update(&obs, &opts.iterated).map_err(|e| err(&e))?;
+                    if let Some(inn) = inn {
+                        let acc = innovation.get_or_insert(Innovation { nis: 0.0, dof: 0 });
+                        acc.nis += inn.nis;
+                        acc.dof += inn.dof;
+                    }
                     Ok(())
                 };
             let model_at =
@@ -369,8 +420,25 @@ pub fn run_with_progress(
                     let p = to_dyn(&eif.cov());
                     let compat =
                         CompatibilityMatrix::compute(&model, &p, &gate).map_err(|e| err(&e))?;
+                    compatible = compat.candidates.iter().map(Vec::len).sum();
+                    ambiguous = compat.candidates.iter().filter(|c| c.len() > 1).count();
                     let h = if opts.association == Association::Jcbb {
-                        jcbb(&compat, &p, &gate, &JcbbOptions::default()).map(|r| r.hypothesis)
+                        let r = if opts.relinearized_passes > 0 {
+                            jcbb_relinearized(
+                                &model,
+                                &p,
+                                &gate,
+                                &opts.jcbb,
+                                opts.relinearized_passes,
+                            )
+                            .map(|r| r.result)
+                        } else {
+                            jcbb(&compat, &p, &gate, &opts.jcbb)
+                        }
+                        .map_err(|e| err(&e))?;
+                        jcbb_nodes = Some(r.nodes);
+                        jcbb_complete = Some(r.termination == Termination::Complete);
+                        Ok(r.hypothesis)
                     } else {
                         nearest_neighbour(&compat, &p, &gate)
                     }
@@ -423,9 +491,13 @@ pub fn run_with_progress(
             ambiguous,
             suspect,
             predicted,
+            predicted_sigma,
             estimate: x,
             x_rc,
             rays: records,
+            innovation,
+            jcbb_nodes,
+            jcbb_complete,
         });
         progress(k);
     }
@@ -435,6 +507,69 @@ pub fn run_with_progress(
         camera: sensor.name.clone(),
         association: opts.association,
     })
+}
+
+/// The joint innovation of a set of pairings fused together, at the filter's current
+/// (prior) estimate: the stacked constraint values `f̂ = (f̂₁ … f̂ₘ)` and
+///
+/// ```text
+/// S = H C_R Hᵀ + blockdiag(G_Eᵢ C_Eᵢ G_Eᵢᵀ) + [H_Gᵢ C_G H_Gⱼᵀ]_{same map entity}
+/// ```
+///
+/// with `H = (H_R,1; …; H_R,m)`: every pairing shares the robot, so S is not block diagonal
+/// (the off-diagonal blocks are `H_R,i C_R H_R,jᵀ`); two pairings with the same map entity
+/// also share its error. Returns `NIS = f̂ᵀ S⁻¹ f̂` with `dof = m` (Bar-Shalom, Li,
+/// Kirubarajan 2001, §5.4.2), `None` for no pairing.
+///
+/// # Errors
+/// An invalid pairing ([`RobotEif::innovation`]) or a singular S.
+pub fn joint_innovation(
+    eif: &RobotEif,
+    obs: &[MapPairingObs],
+) -> Result<Option<Innovation>, cps_filters::FilterError> {
+    if obs.is_empty() {
+        return Ok(None);
+    }
+    let mut blocks = Vec::with_capacity(obs.len());
+    for o in obs {
+        let p = eif.pairing(o)?;
+        let inn = eif.innovation(o)?;
+        blocks.push((p, inn));
+    }
+    let m: usize = blocks.iter().map(|(_, i)| i.f.len()).sum();
+    let c_r = to_dyn(&eif.cov());
+    let mut f = nalgebra::DVector::zeros(m);
+    let mut s = nalgebra::DMatrix::zeros(m, m);
+    let mut oi = 0;
+    for (i, (pi, ii)) in blocks.iter().enumerate() {
+        let mi = ii.f.len();
+        f.rows_mut(oi, mi).copy_from(&ii.f);
+        s.view_mut((oi, oi), (mi, mi)).copy_from(&ii.s);
+        let mut oj = 0;
+        for (j, (pj, ij)) in blocks.iter().enumerate() {
+            let mj = ij.f.len();
+            if j != i {
+                let mut c = &pi.h_r * &c_r * pj.h_r.transpose();
+                let (gi, gj) = (&obs[i].map, &obs[j].map);
+                if gi.kind == gj.kind && gi.loc == gj.loc && gi.cov == gj.cov {
+                    c += &pi.h_g * &gi.cov * pj.h_g.transpose();
+                }
+                s.view_mut((oi, oj), (mi, mj)).copy_from(&c);
+            }
+            oj += mj;
+        }
+        oi += mi;
+    }
+    let s = (&s + s.transpose()) * 0.5;
+    let chol = s
+        .cholesky()
+        .ok_or(cps_filters::FilterError::NotPositiveDefinite {
+            what: "joint innovation covariance S",
+        })?;
+    Ok(Some(Innovation {
+        nis: f.dot(&chol.solve(&f)),
+        dof: m,
+    }))
 }
 
 /// True if the sight line from `c` to `q` crosses a wall, ignoring the last 5 cm before `q`
