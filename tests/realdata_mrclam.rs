@@ -224,9 +224,11 @@ fn env_options(ds: &Dataset, mut o: LandmarkOptions) -> LandmarkOptions {
     }
     if let Some(r) = get("CPS_MRCLAM_SR") {
         o.range_sigma = Some(r);
+        o.mapping_range_sigma = Some(r);
     }
     if let Some(r) = get("CPS_MRCLAM_SRR") {
         o.range_sigma_per_metre = r;
+        o.mapping_range_sigma_per_metre = r;
     }
     if let Some(b) = get("CPS_MRCLAM_SB") {
         o.bearing_sigma = Some(b);

@@ -92,14 +92,19 @@ pub struct LandmarkOptions {
     /// manifest's 0.007 the known-association NEES on the whole robot-3 log is 6.1, with
     /// 0.01 it is 4.1 (RMS unchanged).
     pub bearing_sigma: Option<f64>,
-    /// σ of a range (m); `None` takes the manifest's (0.13 m for MRCLAM). Default `None`.
+    /// σ of a range (m) for the localization; `None` takes the manifest's (0.13 m for
+    /// MRCLAM: the robust σ of the range residuals, whose mean is −0.07 m). Default 0.2 m.
     pub range_sigma: Option<f64>,
     /// A range σ proportional to the range (fraction, ≥ 0), added in quadrature to
-    /// `range_sigma`: MRCLAM's ranges carry per-landmark biases up to 4 %. Default 0.03.
-    /// (On the whole robot-3 log, range–bearing localization is more consistent with
-    /// 0.2 m ⊕ 8 %: known association NEES 15 → 5.7, RMS 0.20 → 0.15 m; JCBB 0.18 → 0.15 m;
-    /// but map building is worse with it: 0.10 → 0.11–0.23 m on the subset.)
+    /// `range_sigma`: MRCLAM's ranges carry per-landmark biases up to 4 %. Default 0.08:
+    /// on the whole robot-3 log, range–bearing with known association has a mean NEES of
+    /// 15 with 0.13 m ⊕ 3 % and 5.4 with 0.2 m ⊕ 8 % (RMS 0.21 → 0.15 m).
     pub range_sigma_per_metre: f64,
+    /// `range_sigma` of map building; `None` takes the manifest's. Default `None`.
+    pub mapping_range_sigma: Option<f64>,
+    /// `range_sigma_per_metre` of map building. Default 0.03 (with 0.2 m ⊕ 8 % the map of
+    /// the 200 s subset is 0.24 m RMS instead of 0.13 m: the wider points pair worse).
+    pub mapping_range_sigma_per_metre: f64,
     /// The odometry model (lag, systematic correction, noise). Default: calibrated on the
     /// first 200 s of MRCLAM dataset 6, robot 3 ([`OdometryModel`]).
     pub odometry: OdometryModel,
@@ -148,8 +153,10 @@ impl Default for LandmarkOptions {
             association: LandmarkAssociation::Jcbb,
             alpha: 0.01,
             bearing_sigma: Some(0.01),
-            range_sigma: None,
-            range_sigma_per_metre: 0.03,
+            range_sigma: Some(0.2),
+            range_sigma_per_metre: 0.08,
+            mapping_range_sigma: None,
+            mapping_range_sigma_per_metre: 0.03,
             odometry: OdometryModel::default(),
             odometry_noise_scale: 2.5,
             max_range: 8.0,
@@ -274,22 +281,33 @@ struct Sensor {
 }
 
 impl Sensor {
-    fn of(ds: &Dataset, opts: &LandmarkOptions) -> Result<Self, ExperimentError> {
+    /// The sensor of the localization (`mapping = false`) or of map building.
+    fn of(ds: &Dataset, opts: &LandmarkOptions, mapping: bool) -> Result<Self, ExperimentError> {
         let s = ds
             .manifest
             .landmark_sensor
             .as_ref()
             .ok_or_else(|| missing(ds, "no landmark sensor in the manifest"))?;
         let sigma_b = opts.bearing_sigma.unwrap_or(s.bearing_sigma);
-        let sigma_r = opts.range_sigma.unwrap_or(s.range_sigma);
-        if !(sigma_b > 0.0 && sigma_r > 0.0 && opts.range_sigma_per_metre >= 0.0) {
+        let (sigma_r, sigma_r_rel) = if mapping {
+            (
+                opts.mapping_range_sigma.unwrap_or(s.range_sigma),
+                opts.mapping_range_sigma_per_metre,
+            )
+        } else {
+            (
+                opts.range_sigma.unwrap_or(s.range_sigma),
+                opts.range_sigma_per_metre,
+            )
+        };
+        if !(sigma_b > 0.0 && sigma_r > 0.0 && sigma_r_rel >= 0.0) {
             return Err(missing(ds, "bearing and range σ must be positive"));
         }
         Ok(Self {
             x_rs: s.x_rs,
             sigma_b,
             sigma_r,
-            sigma_r_rel: opts.range_sigma_per_metre,
+            sigma_r_rel,
         })
     }
 
@@ -732,7 +750,7 @@ pub fn run_localization(
     opts: &LandmarkOptions,
 ) -> Result<LandmarkResult, ExperimentError> {
     check_options(ds, opts)?;
-    let sensor = Sensor::of(ds, opts)?;
+    let sensor = Sensor::of(ds, opts, false)?;
     let gate = ChiSquareGate::new(opts.alpha).map_err(|e| step_err(0)(&e))?;
     let map: Vec<(u32, UncertainLocation)> = ds
         .map
@@ -1120,7 +1138,7 @@ fn unambiguous_pairs(
 /// to a ground-truth landmark.
 pub fn run_mapping(ds: &Dataset, opts: &LandmarkOptions) -> Result<MappingResult, ExperimentError> {
     check_options(ds, opts)?;
-    let sensor = Sensor::of(ds, opts)?;
+    let sensor = Sensor::of(ds, opts, true)?;
     let gate = ChiSquareGate::new(opts.alpha).map_err(|e| step_err(0)(&e))?;
     let wide = ChiSquareGate::new(opts.new_feature_alpha).map_err(|e| step_err(0)(&e))?;
     let (x0, c0) = super::initial_location(ds);
