@@ -218,7 +218,8 @@ pub struct VerticalEdge {
     pub pixel_top: [f64; 2],
     /// Lower endpoint in raw (distorted) pixel coordinates, `[u, v]`.
     pub pixel_bottom: [f64; 2],
-    /// Mean step height across the edge (grey levels, > 0).
+    /// Mean step height across the edge (grey levels, ≥ 0: a point's step height is clamped
+    /// at 0, so a chain along a thin line, a ridge rather than a step, can average 0).
     pub contrast: f64,
     /// Dark→light or light→dark, left to right.
     pub polarity: Polarity,
