@@ -1184,6 +1184,50 @@ pub fn run_mapping(ds: &Dataset, opts: &LandmarkOptions) -> Result<MappingResult
                         None => fresh.push(i),
                     }
                 }
+                // Misread barcodes: each known pairing gated on its own, as in localization.
+                if let (Some(a), false) = (opts.known_gate_alpha, pairs.is_empty()) {
+                    let g = ChiSquareGate::new(a).map_err(|e| err(&e))?;
+                    let features: Vec<MapFeature> = pairs
+                        .iter()
+                        .map(|&(_, f)| {
+                            Ok(MapFeature::in_state(
+                                slam.feature_entity(f)?,
+                                slam.feature_offset(f)?,
+                            ))
+                        })
+                        .collect::<Result<_, cps_filters::FilterError>>()
+                        .map_err(|e| err(&e))?;
+                    let us: Vec<UncertainLocation> = pairs
+                        .iter()
+                        .map(|&(i, _)| {
+                            UncertainLocation::centered(
+                                obs[i].x_re,
+                                obs[i].kind,
+                                obs[i].cov.clone(),
+                            )
+                        })
+                        .collect::<Result<_, _>>()
+                        .map_err(|e| err(&e))?;
+                    let model =
+                        EntityModel::new(slam.robot(), Some(0), us, features, slam.state_dim())
+                            .map_err(|e| err(&e))?;
+                    let k: Vec<usize> = (0..pairs.len()).collect();
+                    let own: Vec<Vec<usize>> = k.iter().map(|&q| vec![q]).collect();
+                    let compat = CompatibilityMatrix::compute_pairs(
+                        &model,
+                        &slam.covariance(),
+                        &g,
+                        &k,
+                        &own,
+                    )
+                    .map_err(|e| err(&e))?;
+                    pairs = pairs
+                        .into_iter()
+                        .enumerate()
+                        .filter(|&(q, _)| compat.is_compatible(q, q))
+                        .map(|(_, pr)| pr)
+                        .collect();
+                }
             } else if slam.is_empty() {
                 fresh = (0..obs.len()).collect();
             } else {
