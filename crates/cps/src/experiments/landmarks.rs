@@ -58,11 +58,13 @@ pub enum LandmarkMode {
 pub enum LandmarkAssociation {
     /// The barcodes: every sighting paired with its landmark.
     Known,
-    /// The paper's: the sightings with exactly one compatible landmark, fused in rounds.
+    /// The paper's: the sightings with exactly one compatible landmark, fused in rounds;
+    /// then the same uniqueness for the joint hypothesis of the burst.
     UniqueCandidate,
-    /// Smallest Mahalanobis distance per sighting, landmarks used once.
+    /// Smallest Mahalanobis distance per sighting, landmarks used once; ambiguous pairings
+    /// refused.
     NearestNeighbour,
-    /// Joint compatibility branch and bound.
+    /// Joint compatibility branch and bound; ambiguous pairings refused.
     Jcbb,
 }
 
