@@ -50,18 +50,20 @@ fn mit_subset_beats_odometry_and_meets_the_scaled_goals() {
     // Raw odometry on these pairs: ≈ 0.10 m and 10° per pair (the subset holds the log's
     // first fast turns, with its 0.1 s lag).
     assert!(s.odometry_relative.mean_translation > 0.05);
-    // What the filter reaches on the subset (measured 0.127 m / 1.7°, ATE 0.26 m). The
-    // issue's goals (0.030 m / 0.6° on the whole log) are NOT met yet: the rotation is
-    // 6× better than odometry, the translation is not (see docs/realdata.md).
+    // What the filter reaches on the subset with the scan-matched prediction (measured
+    // 0.034 m / 0.59°, ATE 0.05 m; the whole log: 0.030 m / 0.40° without the bad pairs,
+    // see docs/realdata.md). The goals are 0.030 m / 0.6° on the whole log; the
+    // subset's pairs are shorter and hold the log's first fast turns.
     assert!(
-        s.relative.mean_rotation < 3.0f64.to_radians(),
+        s.relative.mean_rotation < 0.8f64.to_radians(),
         "{:?}",
         s.relative
     );
-    assert!(s.relative.mean_rotation < 0.3 * s.odometry_relative.mean_rotation);
-    assert!(s.relative.mean_translation < 0.2, "{:?}", s.relative);
+    assert!(s.relative.mean_rotation < 0.1 * s.odometry_relative.mean_rotation);
+    assert!(s.relative.mean_translation < 0.045, "{:?}", s.relative);
+    assert!(s.relative.mean_translation < 0.5 * s.odometry_relative.mean_translation);
     let ate = s.ate.unwrap();
-    assert!(ate.rms_position < 0.4, "{ate:?}");
+    assert!(ate.rms_position < 0.1, "{ate:?}");
     assert!(s.map_segments > 10);
 }
 

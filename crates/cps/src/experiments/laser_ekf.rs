@@ -112,7 +112,10 @@ pub struct LaserEkfOptions {
     pub keyframe_angle: f64,
     /// σ (m) added in quadrature to the translation of a scan-matched increment, per metre
     /// travelled, for the errors the information form does not see (correlated residuals,
-    /// the unmodelled motion during a scan) …
+    /// the unmodelled motion during a scan) … Small: consecutive matches against one
+    /// keyframe share most of their error, which cancels in the increment (on the MIT log,
+    /// floors of 3 mm / 1 % let the map updates jitter the robot by ≈ 4 mm per step and
+    /// raised the relative-pose error from 0.030 to 0.032 m).
     pub icp_sigma_translation_per_metre: f64,
     /// … and a floor (m) …
     pub icp_sigma_translation_floor: f64,
@@ -183,10 +186,10 @@ impl Default for LaserEkfOptions {
             icp: cps_laser::IcpOptions::default(),
             keyframe_distance: 0.5,
             keyframe_angle: 0.2,
-            icp_sigma_translation_per_metre: 0.01,
-            icp_sigma_translation_floor: 0.003,
-            icp_sigma_rotation_per_radian: 0.01,
-            icp_sigma_rotation_floor: 0.001,
+            icp_sigma_translation_per_metre: 0.003,
+            icp_sigma_translation_floor: 0.0005,
+            icp_sigma_rotation_per_radian: 0.003,
+            icp_sigma_rotation_floor: 0.0002,
             duplicate_distance: 0.0,
             duplicate_angle: 0.0,
         }
