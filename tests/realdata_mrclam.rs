@@ -138,6 +138,43 @@ fn nearest_neighbour_association() {
     assert!(wrong < 0.05);
 }
 
+/// A twin of landmark 8 (id 99, 5 cm away) makes its sightings truly ambiguous: with the
+/// ambiguity refusal no sighting is paired with the twin; without it JCBB pairs some with
+/// the twin.
+#[test]
+fn ambiguous_twin_landmark_is_refused() {
+    let mut ds = subset();
+    let l8 = ds
+        .map
+        .vertical_edges
+        .iter()
+        .find(|v| v.id == 8)
+        .unwrap()
+        .clone();
+    let mut twin = l8.clone();
+    twin.id = 99;
+    twin.barcode = None;
+    twin.position = [l8.position[0] + 0.05, l8.position[1]];
+    ds.map.vertical_edges.push(twin);
+    let twin_pairs = |opts: &LandmarkOptions| {
+        let r = run_localization(&ds, opts).unwrap();
+        let ev = evaluate(&r.estimates).unwrap();
+        (r.wrong, r.paired, ev.estimate.rms_position)
+    };
+    let with = twin_pairs(&LandmarkOptions::default());
+    let without = twin_pairs(&LandmarkOptions {
+        ambiguity_alpha: None,
+        ..Default::default()
+    });
+    eprintln!("twin: with refusal {with:?}, without {without:?}");
+    assert_eq!(with.0, 0, "paired with the twin despite the refusal");
+    assert!(with.2 <= 0.15, "{}", with.2);
+    assert!(
+        without.0 > 0,
+        "the test is void: no wrong pairing even without refusal"
+    );
+}
+
 /// Issue goal: map building with JCBB, landmark RMS ≤ 0.15 m after alignment.
 #[test]
 fn mapping_with_jcbb() {
