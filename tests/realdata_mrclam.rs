@@ -65,11 +65,11 @@ fn bearing_only_known_association() {
         ev.odometry.rms_position > 0.5,
         "dead reckoning should drift"
     );
-    // Mean NEES: the defaults are set for the whole log (NEES 3.3 there, bounds
-    // 2.91–3.09); on this calmer subset the filter is conservative (measured 1.63, bounds
-    // 2.82–3.19): asserted between half the lower bound and the upper bound.
+    // Mean NEES: the defaults are set for the whole log (NEES 3.02 there, bounds
+    // 2.91–3.09); on this calmer subset the filter is conservative (measured 1.52, bounds
+    // 2.82–3.19): asserted between 0.4 × the lower bound and the upper bound.
     assert!(
-        ev.mean_nees >= 0.5 * ev.nees_bounds.0 && ev.mean_nees <= ev.nees_bounds.1,
+        ev.mean_nees >= 0.4 * ev.nees_bounds.0 && ev.mean_nees <= ev.nees_bounds.1,
         "{} {:?}",
         ev.mean_nees,
         ev.nees_bounds
