@@ -7,7 +7,8 @@
 # SECONDS_PER_TARGET defaults to 60; no TARGET means all of them. For each target the seeds
 # built from data/ (plus fuzz/seeds/<target>/ if present) are written into
 # fuzz/corpus/<target>/ (git-ignored), the libFuzzer binary runs for the given time, and a
-# summary table (executions, coverage, corpus size, crashes) is printed; logs go to
+# summary table (executions, libFuzzer's final cov: and ft: coverage figures and corp:
+# corpus size, crashes) is printed; logs go to
 # fuzz/logs/<target>.log, crash/timeout/OOM inputs to fuzz/artifacts/<target>/. The exit
 # status is 1 if any target crashed.
 #
@@ -104,6 +105,7 @@ for t in "${targets[@]}"; do
     last=$(grep -E '^#[0-9]+' "logs/$t.log" | tail -1 || true)
     cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
     ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
+    corp=$(sed -n 's/.* corp: \([0-9]*\)\/.*/\1/p' <<<"$last")
     crashes=$((after - before))
     if [[ $rc != 0 && $crashes == 0 ]]; then
         crashes="rc=$rc"
@@ -113,10 +115,10 @@ for t in "${targets[@]}"; do
         grep -m1 -E 'panicked at|ERROR: libFuzzer|ERROR: AddressSanitizer|SUMMARY' "logs/$t.log" >&2 || true
     fi
     rows+=("$(printf '%-20s %12s %7s %7s %8s %8s' "$t" "${execs:-?}" "${cov:-?}" "${ft:-?}" \
-        "$(find "$corpus" -type f | wc -l)" "$crashes")")
+        "${corp:-?}" "$crashes")")
 done
 
-printf '\n%-20s %12s %7s %7s %8s %8s\n' target executions cov ft corpus crashes
+printf '\n%-20s %12s %7s %7s %8s %8s\n' target executions cov ft corp crashes
 for r in "${rows[@]}"; do
     echo "$r"
 done

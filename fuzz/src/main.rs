@@ -225,7 +225,7 @@ fn fuzz(name: &str, f: Target, secs: f64, seed: u64) -> Outcome {
     let mut input = Vec::new();
     while start.elapsed() < limit && !corpus.is_empty() {
         // Restart from a seed now and then, otherwise keep mutating the current input.
-        if out.execs % 16 == 0 || input.is_empty() {
+        if out.execs.is_multiple_of(16) || input.is_empty() {
             input = corpus[rng.below(corpus.len())].clone();
         }
         mutate(&mut rng, &mut input, &corpus);
