@@ -6,6 +6,8 @@ mod commands;
 
 mod e2e;
 
+mod montecarlo;
+
 mod realdata_laser;
 
 mod realdata_mrclam;

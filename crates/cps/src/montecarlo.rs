@@ -406,12 +406,21 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
 }
 
 /// The 95 % interval of `Σ NIS / Σ dof` for `dof` pooled degrees of freedom (NaN for 0).
+/// For one dof the lower χ²(1) quantile comes from the normal one, `Φ⁻¹(½ + 0.0125)²`
+/// (statrs 0.18 returns NaN there).
 fn nis_bounds(dof: usize) -> (f64, f64) {
+    use statrs::distribution::{ContinuousCDF, Normal};
     if dof == 0 {
-        (f64::NAN, f64::NAN)
-    } else {
-        chi2_mean_bounds(1, dof, 0.95)
+        return (f64::NAN, f64::NAN);
     }
+    let (lo, hi) = chi2_mean_bounds(1, dof, 0.95);
+    if dof == 1 && !lo.is_finite() {
+        let z = Normal::new(0.0, 1.0)
+            .map(|n| n.inverse_cdf(0.5 + 0.25 * (1.0 - 0.95)))
+            .unwrap_or(f64::NAN);
+        return (z * z, hi);
+    }
+    (lo, hi)
 }
 
 /// Runs the study: `runs` seeded simulations of `scenario` (seeds `first_seed + i`), both
@@ -647,6 +656,16 @@ mod tests {
     use super::*;
 
     #[test]
+    fn nis_bounds_bracket_one() {
+        for dof in [1, 2, 3, 5, 10, 100, 10_000] {
+            let (lo, hi) = nis_bounds(dof);
+            println!("{dof}: {lo} {hi}");
+            assert!(lo < 1.0 && 1.0 < hi, "{dof}: [{lo}, {hi}]");
+        }
+        assert!(nis_bounds(0).0.is_nan());
+    }
+
+    #[test]
     fn aggregation_of_unit_nees_is_consistent() {
         // 40 runs × 30 steps of NEES exactly 3 (the χ²(3) mean) are consistent everywhere.
         // NIS: every other step has an update of 2 dof with NIS 2 (its mean).
@@ -825,6 +844,9 @@ mod tests {
         }
         if let Some(v) = env("MC_FLOOR_DEG").and_then(|v| v.parse::<f64>().ok()) {
             o.bearing_sigma_floor = v.to_radians();
+        }
+        if let Some(v) = env("MC_TSCALE").and_then(|v| v.parse().ok()) {
+            o.translation_noise_scale = v;
         }
         if let Some(v) = env("MC_ALPHA").and_then(|v| v.parse().ok()) {
             o.alpha = v;

@@ -40,13 +40,20 @@ pub struct MonocularEifOptions {
     /// rounds stall once the prediction is uncertain enough for every ray to have two
     /// candidates (see docs/experiments.md); `run-all` reports both.
     pub association: Association,
-    /// Significance level α of the χ² gate.
+    /// Significance level α of the χ² gates (individual and joint). Default 0.001: at 0.01
+    /// the true pairings fail the individual gate at ≈ 1 % of the steps (a 2.6σ heading
+    /// error of the prediction), and JCBB then fuses a small wrong hypothesis that happens
+    /// to be compatible; over 20 Monte Carlo runs 0.001 removed every over-confident run
+    /// (docs/montecarlo.md).
     pub alpha: f64,
     /// Name of the camera to use; `None` takes the one named `central`/`center`, else the
     /// middle one of the rig.
     pub camera: Option<String>,
     /// A floor on the bearing standard deviation (rad) for errors the column σ does not
-    /// cover (rig calibration, vertical alignment).
+    /// cover (rig calibration, vertical alignment, the detector's bias at blurred corners).
+    /// Default 0.025°: the line fit's σ is far smaller, and on the simulator the right
+    /// pairings' bearing residuals at the true location are ≈ 0.03° RMS, map error
+    /// included (docs/montecarlo.md).
     pub bearing_sigma_floor: f64,
     /// Minimum edge length (px) to be used.
     pub min_edge_length: f64,
@@ -73,15 +80,23 @@ pub struct MonocularEifOptions {
     /// variance is half of what the coefficients state; measured on the simulator, see
     /// docs/montecarlo.md).
     pub full_rotation_variance: bool,
+    /// Factor on the dataset's translation σ per metre (and floor) in the odometry model.
+    /// The manifest's figure bounds the error of x and y; the rotate–translate–rotate model
+    /// uses it along the translation and derives the lateral error from the first rotation
+    /// again, so 1 counts the lateral part twice. Default 0.6: the simulator's along-track
+    /// error is `σ_w √(d/2)` ≈ 3.2 mm per 0.58 m step, 0.55 of its manifest figure
+    /// (the lateral part is the rest); measured, the increments' xy errors were ≈ 0.65 of
+    /// the σ the unscaled model reports.
+    pub translation_noise_scale: f64,
 }
 
 impl Default for MonocularEifOptions {
     fn default() -> Self {
         Self {
             association: Association::Jcbb,
-            alpha: 0.01,
+            alpha: 0.001,
             camera: None,
-            bearing_sigma_floor: 0.05f64.to_radians(),
+            bearing_sigma_floor: 0.025f64.to_radians(),
             min_edge_length: 40.0,
             max_range: 15.0,
             visibility: true,
@@ -94,6 +109,7 @@ impl Default for MonocularEifOptions {
             jcbb: JcbbOptions::default(),
             relinearized_passes: 0,
             full_rotation_variance: true,
+            translation_noise_scale: 0.6,
         }
     }
 }
@@ -289,15 +305,15 @@ pub fn run_with_progress(
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         if k > 0 {
-            let (u, q) = if opts.full_rotation_variance {
-                let mut n = odometry_noise(ds);
+            let mut n = odometry_noise(ds);
+            if opts.full_rotation_variance {
                 n.rotation_per_metre *= std::f64::consts::SQRT_2;
                 n.rotation_floor *= std::f64::consts::SQRT_2;
-                let (u, _) = odometry_increment(ds, k);
-                (u, odometry_covariance(&u, &n))
-            } else {
-                odometry_increment(ds, k)
-            };
+            }
+            n.translation_per_metre *= opts.translation_noise_scale;
+            n.translation_floor *= opts.translation_noise_scale;
+            let (u, _) = odometry_increment(ds, k);
+            let q = odometry_covariance(&u, &n);
             eif.predict(u, q).map_err(|e| err(&e))?;
         }
         let predicted = eif.robot();
