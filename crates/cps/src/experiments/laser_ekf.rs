@@ -45,7 +45,10 @@ pub struct LaserEkfOptions {
     pub overlap_margin: f64,
     /// A floor (m) on the standard deviation of a local segment's lateral position `dy`, for
     /// errors that the per-scan fit does not see (the same surface irregularity, door
-    /// recess or mixed pixel biases every scan alike).
+    /// recess or mixed pixel biases every scan alike). Default 1.1 mm (with 0.55 mrad for
+    /// the angle): the values that bring the simulated lab's ANEES over 100 Monte Carlo runs
+    /// to 2.93 against [2.95, 3.05] (1.0 mm gives 3.16, 1.5 mm 2.48; docs/montecarlo.md).
+    /// [`LaserEkfOptions::real_log`] uses 3 mm and 0.1°.
     pub sigma_y_floor: f64,
     /// A floor (rad) on the standard deviation of a local segment's angle `dφ` (as above).
     pub sigma_phi_floor: f64,
@@ -130,15 +133,35 @@ pub struct LaserEkfOptions {
     pub duplicate_distance: f64,
     /// See `duplicate_distance` (rad).
     pub duplicate_angle: f64,
+    /// When fewer than `recovery_min_pairings` local segments pair although the map has
+    /// candidates for them, the step's prediction covariance is added again
+    /// `recovery_inflation − 1` times (σ × √inflation, compounding over up to
+    /// `recovery_attempts` tries) and the association retried; the inflated state is kept
+    /// only if more segments pair. ≤ 1 disables it. The
+    /// simulated odometry's heading errors have a heavy tail (2.5 % of the steps beyond 3σ,
+    /// up to 5σ, from the per-run wheel scale errors): without the retry such a step pairs
+    /// nothing, adds the walls again as new features, and the filter goes on, confident,
+    /// against the wrong copies.
+    pub recovery_inflation: f64,
+    /// See `recovery_inflation`.
+    pub recovery_attempts: usize,
+    /// The recovery is tried when fewer segments than this paired (and at least two more
+    /// were seen).
+    pub recovery_min_pairings: usize,
 }
 
 impl LaserEkfOptions {
     /// The options for a real log with odometry glitches and lag (the MIT CSAIL CARMEN log):
-    /// the lag widening of the odometry covariance and the scan-matching prediction on.
+    /// the lag widening of the odometry covariance and the scan-matching prediction on, and
+    /// the segment covariance floors of real scans (3 mm, 0.1°).
     pub fn real_log() -> Self {
         Self {
             lag_fraction: 0.5,
             scan_match: true,
+            // Real scans carry errors the per-scan fit does not see (surface texture, mixed
+            // pixels, 1 cm range quantisation): wider floors than the simulator's.
+            sigma_y_floor: 0.003,
+            sigma_phi_floor: 0.1f64.to_radians(),
             ..Self::default()
         }
     }
@@ -162,8 +185,8 @@ impl Default for LaserEkfOptions {
             min_length: 0.3,
             min_new_length: 0.5,
             overlap_margin: 0.5,
-            sigma_y_floor: 0.003,
-            sigma_phi_floor: 0.1f64.to_radians(),
+            sigma_y_floor: 0.0011,
+            sigma_phi_floor: 0.00055,
             confirm_steps: 3,
             pre_gate: false,
             segmentation: SegmentationOptions::default(),
@@ -192,6 +215,9 @@ impl Default for LaserEkfOptions {
             icp_sigma_rotation_floor: 0.0002,
             duplicate_distance: 0.0,
             duplicate_angle: 0.0,
+            recovery_inflation: 4.0,
+            recovery_attempts: 2,
+            recovery_min_pairings: 2,
         }
     }
 }
@@ -219,6 +245,9 @@ pub struct LaserStep {
     pub compatible: usize,
     /// The joint NIS of the step's update (`None` when nothing was fused).
     pub innovation: Option<Innovation>,
+    /// Association retries with an inflated prediction covariance that were kept (see
+    /// [`LaserEkfOptions::recovery_inflation`]).
+    pub recoveries: usize,
 }
 
 /// The result of the laser experiment.
@@ -327,6 +356,112 @@ fn duplicates_a_wall(
             && pa.y.abs().max(pb.y.abs()) < opts.duplicate_distance
             && normalize_angle(phi - l.phi).abs() < opts.duplicate_angle
     })
+}
+
+/// Pairs the local segments with the map (see the module docs, step 3): `(pairing, number of
+/// candidate map segments)`, the counts added to `record`.
+fn associate(
+    map: &SpMap,
+    local: &[Segment],
+    gate: &ChiSquareGate,
+    opts: &LaserEkfOptions,
+    record: &mut LaserStep,
+    k: usize,
+) -> Result<(Vec<Option<usize>>, usize), ExperimentError> {
+    let err = step_err(k);
+    let x_wr = map.robot();
+    // Association against the map features near the local segments, in a reduced
+    // state [robot, candidates] (block accessors: no O(n²) copy of the covariance).
+    let mut pairing: Vec<Option<usize>> = vec![None; local.len()];
+    let mut candidates = 0;
+    if !map.is_empty() && !local.is_empty() {
+        let obs_world: Vec<(Vector2<f64>, Vector2<f64>)> = local
+            .iter()
+            .map(|s| {
+                let (a, b) = s.endpoints();
+                (x_wr.transform_point(&a), x_wr.transform_point(&b))
+            })
+            .collect();
+        let obs_phi: Vec<f64> = local
+            .iter()
+            .map(|s| x_wr.compose(&s.edge.loc).phi)
+            .collect();
+        let mut cand = Vec::new();
+        let mut segs = Vec::new();
+        for j in 0..map.len() {
+            let sg = map.segment(j).map_err(|e| err(&e))?;
+            let l = sg.edge.loc;
+            let near = obs_world.iter().zip(&obs_phi).any(|((a, b), phi)| {
+                let pa = l.inverse_transform_point(a);
+                let pb = l.inverse_transform_point(b);
+                let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
+                hi >= sg.start - opts.overlap_margin
+                    && lo <= sg.end + opts.overlap_margin
+                    && pa.y.abs().min(pb.y.abs()) < opts.candidate_distance
+                    && normalize_angle(phi - l.phi).abs() < opts.candidate_angle
+            });
+            if near {
+                cand.push(j);
+                segs.push(sg);
+            }
+        }
+        candidates = cand.len();
+        if !cand.is_empty() {
+            let dim = 3 + 2 * cand.len();
+            let mut p = DMatrix::zeros(dim, dim);
+            let rc = map.robot_cov();
+            p.view_mut((0, 0), (3, 3)).copy_from(&rc);
+            let mut features = Vec::with_capacity(cand.len());
+            for (a, &j) in cand.iter().enumerate() {
+                let oa = 3 + 2 * a;
+                let ent = map.feature_entity(j).map_err(|e| err(&e))?;
+                let rf = map.robot_feature_cross(j).map_err(|e| err(&e))?;
+                p.view_mut((0, oa), (3, 2)).copy_from(&rf);
+                p.view_mut((oa, 0), (2, 3)).copy_from(&rf.transpose());
+                p.view_mut((oa, oa), (2, 2)).copy_from(&ent.cov);
+                for (b, &i) in cand.iter().enumerate().take(a) {
+                    let ob = 3 + 2 * b;
+                    let fc = map.feature_cross(j, i).map_err(|e| err(&e))?;
+                    p.view_mut((oa, ob), (2, 2)).copy_from(&fc);
+                    p.view_mut((ob, oa), (2, 2)).copy_from(&fc.transpose());
+                }
+                features.push(MapFeature::in_state(ent, oa));
+            }
+            let observations = local.iter().map(|s| s.edge.clone()).collect();
+            let inner = EntityModel::new(x_wr, Some(0), observations, features, dim)
+                .map_err(|e| err(&e))?
+                .with_options(EntityModelOptions {
+                    pre_gate: opts.pre_gate,
+                    ..EntityModelOptions::default()
+                });
+            let model = SegmentModel {
+                inner,
+                obs_world,
+                map: segs,
+                margin: opts.overlap_margin,
+            };
+            let compat = CompatibilityMatrix::compute(&model, &p, gate).map_err(|e| err(&e))?;
+            record.tested += compat.tested;
+            record.pre_gated += compat.pre_gated + map.len() - cand.len();
+            record.compatible += compat.candidates.iter().map(Vec::len).sum::<usize>();
+            let hyp = match opts.association {
+                Association::NearestNeighbour => nearest_neighbour(&compat, &p, gate),
+                Association::Jcbb => {
+                    jcbb(&compat, &p, gate, &JcbbOptions::default()).map(|r| r.hypothesis)
+                }
+                Association::UniqueCandidate => {
+                    unique_candidate(&compat, &p, gate, Default::default())
+                }
+            }
+            .map_err(|e| err(&e))?;
+            pairing = hyp
+                .pairing
+                .iter()
+                .map(|o| o.and_then(|a| cand.get(a).copied()))
+                .collect();
+        }
+    }
+    Ok((pairing, candidates))
 }
 
 /// Runs the laser SPmap experiment on a dataset.
@@ -485,6 +620,7 @@ pub fn run_with_progress(
     let mut reference: Option<(cps_laser::ReferenceScan, Location, Matrix3<f64>)> = None;
     let mut matched_now: Option<(Location, Matrix3<f64>)> = None;
     let mut scan_pts: Vec<Vector2<f64>> = Vec::new();
+    let mut last_q: Option<Matrix3<f64>> = None;
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         let scan = scan_of(ds, k)?;
@@ -588,6 +724,7 @@ pub fn run_with_progress(
                 }
             }
             map.predict(u, q).map_err(|e| err(&e))?;
+            last_q = Some(q);
             matched_now = matched;
             previous_u = match kind {
                 Increment::Odometry => odometry_increment(ds, k).0,
@@ -624,6 +761,7 @@ pub fn run_with_progress(
             pre_gated: 0,
             compatible: 0,
             innovation: None,
+            recoveries: 0,
         };
         if let Some(scan) = &scan {
             let feats = segmenter.segment(scan).map_err(|e| err(&e))?;
@@ -635,96 +773,35 @@ pub fn run_with_progress(
                 .map(|s| with_floor(s, opts))
                 .collect();
             record.segments = local.len();
-            let x_wr = map.robot();
-            // Association against the map features near the local segments, in a reduced
-            // state [robot, candidates] (block accessors: no O(n²) copy of the covariance).
-            let mut pairing: Vec<Option<usize>> = vec![None; local.len()];
-            if !map.is_empty() && !local.is_empty() {
-                let obs_world: Vec<(Vector2<f64>, Vector2<f64>)> = local
-                    .iter()
-                    .map(|s| {
-                        let (a, b) = s.endpoints();
-                        (x_wr.transform_point(&a), x_wr.transform_point(&b))
-                    })
-                    .collect();
-                let obs_phi: Vec<f64> = local
-                    .iter()
-                    .map(|s| x_wr.compose(&s.edge.loc).phi)
-                    .collect();
-                let mut cand = Vec::new();
-                let mut segs = Vec::new();
-                for j in 0..map.len() {
-                    let sg = map.segment(j).map_err(|e| err(&e))?;
-                    let l = sg.edge.loc;
-                    let near = obs_world.iter().zip(&obs_phi).any(|((a, b), phi)| {
-                        let pa = l.inverse_transform_point(a);
-                        let pb = l.inverse_transform_point(b);
-                        let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
-                        hi >= sg.start - opts.overlap_margin
-                            && lo <= sg.end + opts.overlap_margin
-                            && pa.y.abs().min(pb.y.abs()) < opts.candidate_distance
-                            && normalize_angle(phi - l.phi).abs() < opts.candidate_angle
-                    });
-                    if near {
-                        cand.push(j);
-                        segs.push(sg);
-                    }
-                }
-                if !cand.is_empty() {
-                    let dim = 3 + 2 * cand.len();
-                    let mut p = DMatrix::zeros(dim, dim);
-                    let rc = map.robot_cov();
-                    p.view_mut((0, 0), (3, 3)).copy_from(&rc);
-                    let mut features = Vec::with_capacity(cand.len());
-                    for (a, &j) in cand.iter().enumerate() {
-                        let oa = 3 + 2 * a;
-                        let ent = map.feature_entity(j).map_err(|e| err(&e))?;
-                        let rf = map.robot_feature_cross(j).map_err(|e| err(&e))?;
-                        p.view_mut((0, oa), (3, 2)).copy_from(&rf);
-                        p.view_mut((oa, 0), (2, 3)).copy_from(&rf.transpose());
-                        p.view_mut((oa, oa), (2, 2)).copy_from(&ent.cov);
-                        for (b, &i) in cand.iter().enumerate().take(a) {
-                            let ob = 3 + 2 * b;
-                            let fc = map.feature_cross(j, i).map_err(|e| err(&e))?;
-                            p.view_mut((oa, ob), (2, 2)).copy_from(&fc);
-                            p.view_mut((ob, oa), (2, 2)).copy_from(&fc.transpose());
-                        }
-                        features.push(MapFeature::in_state(ent, oa));
-                    }
-                    let observations = local.iter().map(|s| s.edge.clone()).collect();
-                    let inner = EntityModel::new(x_wr, Some(0), observations, features, dim)
-                        .map_err(|e| err(&e))?
-                        .with_options(EntityModelOptions {
-                            pre_gate: opts.pre_gate,
-                            ..EntityModelOptions::default()
-                        });
-                    let model = SegmentModel {
-                        inner,
-                        obs_world,
-                        map: segs,
-                        margin: opts.overlap_margin,
-                    };
-                    let compat =
-                        CompatibilityMatrix::compute(&model, &p, &gate).map_err(|e| err(&e))?;
-                    record.tested = compat.tested;
-                    record.pre_gated = compat.pre_gated + map.len() - cand.len();
-                    record.compatible = compat.candidates.iter().map(Vec::len).sum();
-                    let hyp = match opts.association {
-                        Association::NearestNeighbour => nearest_neighbour(&compat, &p, &gate),
-                        Association::Jcbb => {
-                            jcbb(&compat, &p, &gate, &JcbbOptions::default()).map(|r| r.hypothesis)
-                        }
-                        Association::UniqueCandidate => {
-                            unique_candidate(&compat, &p, &gate, Default::default())
-                        }
-                    }
+            let (mut pairing, candidates) = associate(&map, &local, &gate, opts, &mut record, k)?;
+            // Recovery: fewer than `recovery_min_pairings` segments paired although the map
+            // has candidates for them — the prediction is likely off by more than its
+            // covariance allows (the odometry's heavy tail). Inflate the prediction's
+            // covariance (extra process noise at this step) and associate again; the
+            // inflated state is kept only if more segments pair, rather than adding the
+            // walls as new copies.
+            let paired_now = |p: &[Option<usize>]| p.iter().filter(|o| o.is_some()).count();
+            let mut attempts = 0;
+            while opts.recovery_inflation > 1.0
+                && attempts < opts.recovery_attempts
+                && candidates > 0
+                && paired_now(&pairing) < opts.recovery_min_pairings
+                && local.len() >= paired_now(&pairing) + 2
+                && let Some(q) = last_q
+            {
+                attempts += 1;
+                let mut trial = map.clone();
+                trial
+                    .predict(Location::identity(), q * (opts.recovery_inflation - 1.0))
                     .map_err(|e| err(&e))?;
-                    pairing = hyp
-                        .pairing
-                        .iter()
-                        .map(|o| o.and_then(|a| cand.get(a).copied()))
-                        .collect();
+                let retry = associate(&trial, &local, &gate, opts, &mut record, k)?.0;
+                if paired_now(&retry) > paired_now(&pairing) {
+                    map = trial;
+                    pairing = retry;
+                    record.recoveries += 1;
+                    break;
                 }
+                last_q = Some(q * opts.recovery_inflation);
             }
             let mut obs = Vec::new();
             for (i, s) in local.iter().enumerate() {
