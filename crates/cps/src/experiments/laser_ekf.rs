@@ -162,6 +162,9 @@ impl LaserEkfOptions {
             // pixels, 1 cm range quantisation): wider floors than the simulator's.
             sigma_y_floor: 0.003,
             sigma_phi_floor: 0.1f64.to_radians(),
+            // The scan matcher's prediction has no heavy tail to recover from (on the MIT
+            // log the recovery costs 0.2 mm and 0.01° of relative error).
+            recovery_inflation: 1.0,
             ..Self::default()
         }
     }
