@@ -539,9 +539,10 @@ fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
                 association: s,
                 ..MonocularEifOptions::default()
             };
-            // A strategy that fails on this data is reported as missing, not fatal.
-            if let Ok(r) = monocular_eif::run(&ds, &dir, &opts) {
-                comparison.extend(ComparisonRow::monocular(&MonocularReport::new(r, 0.0)));
+            // A strategy that fails on this data is reported as failed, not fatal.
+            match monocular_eif::run(&ds, &dir, &opts) {
+                Ok(r) => comparison.extend(ComparisonRow::monocular(&MonocularReport::new(r, 0.0))),
+                Err(e) => comparison.push(ComparisonRow::failed("monocular EIF", s, one_line(&e))),
             }
         }
     }
@@ -551,8 +552,13 @@ fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
             association: Association::NearestNeighbour,
             ..LaserEkfOptions::for_dataset(&ds)
         };
-        if let Ok(r) = laser_ekf::run(&ds, &opts) {
-            comparison.extend(ComparisonRow::laser(&LaserReport::new(r, &ds, 0.0)));
+        match laser_ekf::run(&ds, &opts) {
+            Ok(r) => comparison.extend(ComparisonRow::laser(&LaserReport::new(r, &ds, 0.0))),
+            Err(e) => comparison.push(ComparisonRow::failed(
+                "laser EKF",
+                Association::NearestNeighbour,
+                one_line(&e),
+            )),
         }
     }
     let report = Report {

@@ -85,6 +85,10 @@ pub struct ComparisonRow {
     /// Pairings judged wrong against the ground truth (monocular: residual > 3σ at the true
     /// location); `None` where not scored.
     pub suspect: Option<usize>,
+    /// Why the strategy produced no estimate (the run stopped with an error); the numbers
+    /// are then zero and meaningless.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed: Option<String>,
 }
 
 impl ComparisonRow {
@@ -100,7 +104,27 @@ impl ComparisonRow {
             mean_nees: e.mean_nees,
             pairings: m.pairings,
             suspect: Some(m.suspect_pairings),
+            failed: None,
         })
+    }
+
+    /// The row of a strategy whose run failed, with the reason.
+    pub fn failed(
+        experiment: &str,
+        association: crate::experiments::Association,
+        reason: String,
+    ) -> Self {
+        Self {
+            experiment: experiment.into(),
+            association: association.to_string(),
+            rms_position: 0.0,
+            rms_heading: 0.0,
+            inside_2sigma: [0.0; 3],
+            mean_nees: 0.0,
+            pairings: 0,
+            suspect: None,
+            failed: Some(reason),
+        }
     }
 
     /// The row of a laser run.
@@ -115,6 +139,7 @@ impl ComparisonRow {
             mean_nees: e.mean_nees,
             pairings: l.result.steps.iter().map(|s| s.paired).sum(),
             suspect: None,
+            failed: None,
         })
     }
 }
@@ -301,6 +326,15 @@ pub fn write_report(out: &Path, ds: &Dataset, report: &Report) -> Result<(), Out
     if !report.comparison.is_empty() {
         md.push_str("Association strategies compared on the same data:\n\n| experiment | association | RMS position (m) | RMS heading (°) | inside 2σ x / y / φ | mean NEES | pairings | wrong pairings (> 3σ at the truth) |\n|---|---|---|---|---|---|---|---|\n");
         for r in &report.comparison {
+            if let Some(why) = &r.failed {
+                md.push_str(&format!(
+                    "| {} | {} | failed: {} | | | | | |\n",
+                    r.experiment,
+                    r.association,
+                    why.replace('|', "/")
+                ));
+                continue;
+            }
             md.push_str(&format!(
                 "| {} | {} | {:.3} | {:.2} | {} / {} / {} | {:.2} | {} | {} |\n",
                 r.experiment,
