@@ -24,7 +24,7 @@ use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
 use cps_spmodel::{Location, UncertainLocation};
 use cps_vision::camera::Camera;
 use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
-use nalgebra::Vector2;
+use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
 use super::{
@@ -88,6 +88,16 @@ pub struct MonocularEifOptions {
     /// (the lateral part is the rest); measured, the increments' xy errors were ≈ 0.65 of
     /// the σ the unscaled model reports.
     pub translation_noise_scale: f64,
+    /// Association recovery: when the JCBB (or nearest-neighbour) hypothesis pairs fewer
+    /// than this share of the step's rays (with at least 4 rays), the prediction's
+    /// covariance is inflated by `recovery_inflation` and the association retried; the
+    /// inflated state is kept only if more rays pair. 0 disables it. A heading error beyond
+    /// the gate (seed 54 of the Monte Carlo study: −3.0° at σ 0.9°) leaves the true pairings
+    /// individually incompatible, and a small wrong hypothesis would be fused instead.
+    pub recovery_fraction: f64,
+    /// Factor on the prediction covariance of a recovery attempt (up to two attempts,
+    /// compounding).
+    pub recovery_inflation: f64,
 }
 
 impl Default for MonocularEifOptions {
@@ -110,6 +120,8 @@ impl Default for MonocularEifOptions {
             relinearized_passes: 0,
             full_rotation_variance: true,
             translation_noise_scale: 0.6,
+            recovery_fraction: 0.5,
+            recovery_inflation: 4.0,
         }
     }
 }
@@ -172,6 +184,10 @@ pub struct MonocularStep {
     /// JCBB: whether the search completed within its budget.
     #[serde(default)]
     pub jcbb_complete: Option<bool>,
+    /// Association retries with an inflated prediction that were kept (see
+    /// [`MonocularEifOptions::recovery_fraction`]).
+    #[serde(default)]
+    pub recoveries: usize,
 }
 
 /// The result of the monocular experiment.
@@ -302,6 +318,7 @@ pub fn run_with_progress(
     let mut eif = RobotEif::new(x0, c0).map_err(|e| step_err(0)(&e))?;
     let mut estimates = Vec::with_capacity(ds.trajectory.len());
     let mut steps = Vec::with_capacity(ds.trajectory.len());
+    let mut last_q: Option<Matrix3<f64>> = None;
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         if k > 0 {
@@ -315,6 +332,7 @@ pub fn run_with_progress(
             let (u, _) = odometry_increment(ds, k);
             let q = odometry_covariance(&u, &n);
             eif.predict(u, q).map_err(|e| err(&e))?;
+            last_q = Some(q);
         }
         let predicted = eif.robot();
         let pc = robot_covariance_world(&predicted, &eif.cov());
@@ -378,6 +396,7 @@ pub fn run_with_progress(
         let mut innovation: Option<Innovation> = None;
         let mut jcbb_nodes = None;
         let mut jcbb_complete = None;
+        let mut recoveries = 0;
         if !rays.is_empty() && !features.is_empty() {
             let mut fuse =
                 |eif: &mut RobotEif, pairs: &[(usize, usize)]| -> Result<(), ExperimentError> {
@@ -432,33 +451,63 @@ pub fn run_with_progress(
                     uc.hypothesis()
                 }
                 Association::NearestNeighbour | Association::Jcbb => {
-                    let model = model_at(eif.robot()).map_err(|e| err(&e))?;
-                    let p = to_dyn(&eif.cov());
-                    let compat =
-                        CompatibilityMatrix::compute(&model, &p, &gate).map_err(|e| err(&e))?;
-                    compatible = compat.candidates.iter().map(Vec::len).sum();
-                    ambiguous = compat.candidates.iter().filter(|c| c.len() > 1).count();
-                    let h = if opts.association == Association::Jcbb {
-                        let r = if opts.relinearized_passes > 0 {
-                            jcbb_relinearized(
-                                &model,
-                                &p,
-                                &gate,
-                                &opts.jcbb,
-                                opts.relinearized_passes,
-                            )
-                            .map(|r| r.result)
+                    let associate = |eif: &RobotEif| -> Result<_, ExperimentError> {
+                        let model = model_at(eif.robot()).map_err(|e| err(&e))?;
+                        let p = to_dyn(&eif.cov());
+                        let compat =
+                            CompatibilityMatrix::compute(&model, &p, &gate).map_err(|e| err(&e))?;
+                        let compatible: usize = compat.candidates.iter().map(Vec::len).sum();
+                        let ambiguous = compat.candidates.iter().filter(|c| c.len() > 1).count();
+                        let mut nodes = None;
+                        let h = if opts.association == Association::Jcbb {
+                            let r = if opts.relinearized_passes > 0 {
+                                jcbb_relinearized(
+                                    &model,
+                                    &p,
+                                    &gate,
+                                    &opts.jcbb,
+                                    opts.relinearized_passes,
+                                )
+                                .map(|r| r.result)
+                            } else {
+                                jcbb(&compat, &p, &gate, &opts.jcbb)
+                            }
+                            .map_err(|e| err(&e))?;
+                            nodes = Some((r.nodes, r.termination == Termination::Complete));
+                            r.hypothesis
                         } else {
-                            jcbb(&compat, &p, &gate, &opts.jcbb)
-                        }
-                        .map_err(|e| err(&e))?;
-                        jcbb_nodes = Some(r.nodes);
-                        jcbb_complete = Some(r.termination == Termination::Complete);
-                        Ok(r.hypothesis)
-                    } else {
-                        nearest_neighbour(&compat, &p, &gate)
+                            nearest_neighbour(&compat, &p, &gate).map_err(|e| err(&e))?
+                        };
+                        Ok((h, compatible, ambiguous, nodes))
+                    };
+                    let (mut h, c0, a0, n0) = associate(&eif)?;
+                    (compatible, ambiguous) = (c0, a0);
+                    if let Some((n, c)) = n0 {
+                        jcbb_nodes = Some(n);
+                        jcbb_complete = Some(c);
                     }
-                    .map_err(|e| err(&e))?;
+                    // Recovery (see `MonocularEifOptions::recovery_fraction`).
+                    let few = |h: &Hypothesis| {
+                        (h.pairs().len() as f64) < opts.recovery_fraction * rays.len() as f64
+                    };
+                    let mut factor = 1.0;
+                    for _ in 0..2 {
+                        let Some(q) = last_q else { break };
+                        if opts.recovery_inflation <= 1.0 || rays.len() < 4 || !few(&h) {
+                            break;
+                        }
+                        factor *= opts.recovery_inflation;
+                        let mut trial = eif.clone();
+                        trial
+                            .predict(Location::identity(), q * (factor - 1.0))
+                            .map_err(|e| err(&e))?;
+                        let (h2, ..) = associate(&trial)?;
+                        if h2.pairs().len() > h.pairs().len() {
+                            eif = trial;
+                            h = h2;
+                            recoveries += 1;
+                        }
+                    }
                     let pairs = h.pairs();
                     if !pairs.is_empty() {
                         fuse(&mut eif, &pairs)?;
@@ -514,6 +563,7 @@ pub fn run_with_progress(
             innovation,
             jcbb_nodes,
             jcbb_complete,
+            recoveries,
         });
         progress(k);
     }
