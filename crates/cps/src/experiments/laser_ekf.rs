@@ -2,15 +2,23 @@
 //! Castellanos, Montiel, Neira, Tardós 1999).
 //!
 //! Per step k:
-//! 1. prediction `x_WR ← x_WR ⊕ u_k` with the odometric increment and its covariance;
+//! 1. prediction `x_WR ← x_WR ⊕ u_k` with the odometric increment and its covariance
+//!    (implausible increments — jumps, zeros while moving — replaced by the previous one
+//!    with a wide covariance); with [`LaserEkfOptions::scan_match`] (real logs) `u_k` is the
+//!    point-to-line ICP of the scan against a keyframe scan, the odometric increment its
+//!    prior ([`cps_laser::ScanMatcher`]);
 //! 2. the scan is segmented into wall segments (edge entities relative to the robot);
 //! 3. each local segment is paired with the map segments by the edge–edge constraint
 //!    `f = (y, φ)_{EG} = 0`, Mahalanobis distance against `χ²₂`, plus an overlap test on the
 //!    segments' extents (a collinear wall elsewhere is not the same wall); the strategy is
-//!    nearest neighbour or JCBB;
+//!    nearest neighbour or JCBB; when fewer than two segments pair, the association is
+//!    retried with an inflated prediction ([`LaserEkfOptions::recovery_inflation`]);
 //! 4. the EKF update with all pairings at once (the map's cross-covariances correct every
-//!    feature), extents of the paired map segments grown;
-//! 5. unpaired segments long enough are added to the map with their full cross-covariance.
+//!    feature), extents of the paired map segments grown; the joint NIS is recorded;
+//! 5. unpaired segments long enough are added to the map with their full cross-covariance
+//!    (optionally not when they lie on an existing map segment,
+//!    [`LaserEkfOptions::duplicate_distance`]); a new segment not paired again within
+//!    [`LaserEkfOptions::confirm_steps`] is removed.
 
 use cps_association::{
     ChiSquareGate, CompatibilityMatrix, EntityModel, EntityModelOptions, JcbbOptions,
@@ -643,19 +651,9 @@ pub fn run_with_progress(
                 && !scan_pts.is_empty()
             {
                 // Prior of the current frame in the keyframe's: x_kp ⊕ u, its perturbation's
-                // covariance Ad(u⁻¹) C_kp Ad(u⁻¹)ᵀ + Q (u⁻¹ ⊕ d ⊕ u moves d into the new frame).
-                let (su, cu) = u.phi.sin_cos();
-                let ad = Matrix3::new(
-                    cu,
-                    su,
-                    cu * -u.y + su * u.x,
-                    -su,
-                    cu,
-                    -su * -u.y + cu * u.x,
-                    0.0,
-                    0.0,
-                    1.0,
-                );
+                // covariance J C_kp Jᵀ + Q, J the SPmodel's differential Jacobian of u⁻¹
+                // (d ⊕ u = u ⊕ J d moves d into the new frame).
+                let ad = cps_spmodel::differential_jacobian(&u.inverse());
                 let x0 = x_kp.compose(&u);
                 let q0 = ad * c_kp * ad.transpose() + q;
                 if let Ok(m) = matcher.align(r, &scan_pts, &x0, Some(&q0)) {
