@@ -63,6 +63,11 @@ pub struct MonteCarloArgs {
     /// Laser experiment only (no images: much faster).
     #[arg(long)]
     pub laser_only: bool,
+    /// Override an experiment's option in every run: `laser.NAME=VALUE` or
+    /// `monocular.NAME=VALUE`, nested with dots (as `--set` of `laser-ekf` and
+    /// `monocular-eif`); repeatable.
+    #[arg(long = "set", value_name = "EXPERIMENT.NAME=VALUE")]
+    pub set: Vec<String>,
     /// Output directory.
     #[arg(long, default_value = "out-montecarlo")]
     pub out: PathBuf,
@@ -244,13 +249,19 @@ pub fn cache_dir() -> PathBuf {
 }
 
 /// The default CPS-like dataset (the built-in lab scenario, seed 1), generated into the
-/// cache on first use.
+/// cache on first use, and again when the cached one was written by a simulator whose
+/// odometry error model differs from the current one.
 ///
 /// # Errors
 /// Simulation or dataset errors.
 pub fn default_dataset() -> Result<PathBuf, CliError> {
     let dir = cache_dir().join("cps-lab-seed1");
-    if dir.join(cps_dataset::MANIFEST_FILE).is_file() && Dataset::load(&dir).is_ok() {
+    let scenario = cps_sim::Scenario::cps_lab()?;
+    let odometry =
+        cps_sim::output::odometry_noise(&scenario.odometry, scenario.trajectory.step_length);
+    if dir.join(cps_dataset::MANIFEST_FILE).is_file()
+        && Dataset::load(&dir).is_ok_and(|d| d.manifest.odometry.as_ref() == Some(&odometry))
+    {
         return Ok(dir);
     }
     eprintln!(
@@ -258,7 +269,6 @@ pub fn default_dataset() -> Result<PathBuf, CliError> {
         dir.display()
     );
     let t = Instant::now();
-    let scenario = cps_sim::Scenario::cps_lab()?;
     let exp = cps_sim::simulate(&scenario, 1)?;
     cps_sim::write_dataset(&exp, &dir)?;
     eprintln!(
@@ -376,8 +386,10 @@ fn montecarlo(a: &MonteCarloArgs) -> Result<(), CliError> {
         Some(p) => cps_sim::Scenario::from_file(p)?,
         None => cps_sim::Scenario::cps_lab()?,
     };
+    let opts: crate::montecarlo::StudyOptions =
+        apply_overrides(&crate::montecarlo::StudyOptions::default(), &a.set)?;
     let t = Instant::now();
-    let r = crate::montecarlo::run(&scenario, a.runs, a.seed, a.laser_only)
+    let r = crate::montecarlo::run_with(&scenario, a.runs, a.seed, a.laser_only, &opts)
         .map_err(|e| CliError::Input(one_line(&e)))?;
     crate::montecarlo::write(&a.out, &r)?;
     println!("{}", crate::montecarlo::markdown(&r));

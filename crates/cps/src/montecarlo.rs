@@ -113,6 +113,13 @@ pub struct ExperimentConsistency {
     pub anees: f64,
     /// 95 % χ² interval of the overall average (`runs × steps` samples).
     pub anees_bounds: (f64, f64),
+    /// 95 % interval of [`ExperimentConsistency::anees`] from the spread between the runs
+    /// (the ratio estimator's standard error over runs, ×1.96). The χ² interval above treats
+    /// every step of every run as independent; a run's errors are correlated in time (an
+    /// error committed early stays in a SLAM map), so the runs, not the steps, are the
+    /// independent samples, and this interval is the honest width of a study of this size.
+    #[serde(default)]
+    pub anees_run_interval: (f64, f64),
     /// Share of steps whose average NEES lies inside its 95 % band (≈ 0.95 if consistent).
     pub steps_inside: f64,
     /// Share of steps above the band (over-confident).
@@ -158,6 +165,10 @@ pub struct MonteCarloReport {
     pub first_seed: u64,
     /// Whether only the laser experiment was run.
     pub laser_only: bool,
+    /// The laser EKF's options in every run.
+    pub laser_options: laser_ekf::LaserEkfOptions,
+    /// The monocular EIF's options in every run (`None` with `laser_only`).
+    pub monocular_options: Option<monocular_eif::MonocularEifOptions>,
     /// The laser EKF's consistency.
     pub laser_ekf: ExperimentConsistency,
     /// The monocular EIF's consistency (`None` with `laser_only`).
@@ -225,7 +236,7 @@ fn one_run(
     scenario: &cps_sim::Scenario,
     seed: u64,
     laser_only: bool,
-    mono: &monocular_eif::MonocularEifOptions,
+    opts: &StudyOptions,
 ) -> Result<(RunSteps, Option<RunSteps>), MonteCarloError> {
     let sim_err = |e: cps_sim::SimError| MonteCarloError::Simulation {
         seed,
@@ -240,8 +251,7 @@ fn one_run(
     if laser_only {
         let exp = cps_sim::simulate_laser_only(scenario, seed).map_err(sim_err)?;
         let ds = cps_sim::to_dataset(&exp);
-        let l = laser_ekf::run(&ds, &laser_ekf::LaserEkfOptions::default())
-            .map_err(|e| exp_err("laser_ekf", e))?;
+        let l = laser_ekf::run(&ds, &opts.laser).map_err(|e| exp_err("laser_ekf", e))?;
         return Ok((run_steps(&l.estimates, &laser_innovations(&l)), None));
     }
     let exp = cps_sim::simulate(scenario, seed).map_err(sim_err)?;
@@ -250,9 +260,9 @@ fn one_run(
         message: e.to_string(),
     })?;
     let ds = cps_sim::write_dataset(&exp, tmp.path()).map_err(sim_err)?;
-    let l = laser_ekf::run(&ds, &laser_ekf::LaserEkfOptions::default())
-        .map_err(|e| exp_err("laser_ekf", e))?;
-    let m = monocular_eif::run(&ds, tmp.path(), mono).map_err(|e| exp_err("monocular_eif", e))?;
+    let l = laser_ekf::run(&ds, &opts.laser).map_err(|e| exp_err("laser_ekf", e))?;
+    let m = monocular_eif::run(&ds, tmp.path(), &opts.monocular)
+        .map_err(|e| exp_err("monocular_eif", e))?;
     Ok((
         run_steps(&l.estimates, &laser_innovations(&l)),
         Some(run_steps(&m.estimates, &monocular_innovations(&m))),
@@ -291,6 +301,7 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
     let mut all = (0.0, 0usize);
     let mut all_nis = (0.0, 0usize);
     let mut run_mean_nees = Vec::with_capacity(runs.len());
+    let mut run_sums: Vec<(f64, usize)> = Vec::with_capacity(runs.len());
     let mut run_rms_position = Vec::with_capacity(runs.len());
     let mut run_nis_per_dof = Vec::with_capacity(runs.len());
     let mut runs_above_bound = 0;
@@ -329,6 +340,7 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
             runs_above_bound += 1;
         }
         run_mean_nees.push(mean);
+        run_sums.push((s, n));
         let rms = if r.is_empty() {
             f64::NAN
         } else {
@@ -383,6 +395,7 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
             f64::NAN
         },
         anees_bounds: chi2_mean_bounds(3, all.1.max(1), 0.95),
+        anees_run_interval: run_interval(&run_sums),
         steps,
         steps_inside,
         steps_above,
@@ -405,6 +418,27 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
     }
 }
 
+/// The 95 % interval of the ratio `Σ s_r / Σ n_r` from the spread of the runs' `(s_r, n_r)`
+/// (the ratio estimator's standard error with the `R/(R−1)` correction; NaN for fewer than
+/// two runs).
+fn run_interval(runs: &[(f64, usize)]) -> (f64, f64) {
+    let r = runs.iter().filter(|x| x.1 > 0).count();
+    let (s, n) = runs
+        .iter()
+        .fold((0.0, 0usize), |(a, b), x| (a + x.0, b + x.1));
+    if r < 2 || n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = s / n as f64;
+    let ss: f64 = runs
+        .iter()
+        .filter(|x| x.1 > 0)
+        .map(|&(sr, nr)| (sr - mean * nr as f64).powi(2))
+        .sum();
+    let se = (ss * r as f64 / (r as f64 - 1.0)).sqrt() / n as f64;
+    (mean - 1.96 * se, mean + 1.96 * se)
+}
+
 /// The 95 % interval of `Σ NIS / Σ dof` for `dof` pooled degrees of freedom (NaN for 0).
 /// For one dof the lower χ²(1) quantile comes from the normal one, `Φ⁻¹(½ + 0.0125)²`
 /// (statrs 0.18 returns NaN there).
@@ -423,8 +457,18 @@ fn nis_bounds(dof: usize) -> (f64, f64) {
     (lo, hi)
 }
 
-/// Runs the study: `runs` seeded simulations of `scenario` (seeds `first_seed + i`), both
-/// experiments on each (only the laser EKF with `laser_only`), in parallel.
+/// The options of both experiments in a study (each experiment's defaults by default).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct StudyOptions {
+    /// The laser EKF's options.
+    pub laser: laser_ekf::LaserEkfOptions,
+    /// The monocular EIF's options.
+    pub monocular: monocular_eif::MonocularEifOptions,
+}
+
+/// Runs the study with both experiments' default options: `runs` seeded simulations of
+/// `scenario` (seeds `first_seed + i`), both experiments on each (only the laser EKF with
+/// `laser_only`), in parallel.
 ///
 /// # Errors
 /// [`MonteCarloError`] naming the seed of the first run (in seed order) that failed.
@@ -439,11 +483,11 @@ pub fn run(
         runs,
         first_seed,
         laser_only,
-        &monocular_eif::MonocularEifOptions::default(),
+        &StudyOptions::default(),
     )
 }
 
-/// [`run`] with the monocular EIF's options given (the laser EKF keeps its defaults).
+/// [`run`] with the experiments' options given.
 ///
 /// # Errors
 /// As [`run`].
@@ -452,14 +496,14 @@ pub fn run_with(
     runs: usize,
     first_seed: u64,
     laser_only: bool,
-    mono: &monocular_eif::MonocularEifOptions,
+    opts: &StudyOptions,
 ) -> Result<MonteCarloReport, MonteCarloError> {
     if runs == 0 {
         return Err(MonteCarloError::NoRuns);
     }
     let results: Vec<(RunSteps, Option<RunSteps>)> = (0..runs as u64)
         .into_par_iter()
-        .map(|i| one_run(scenario, first_seed.wrapping_add(i), laser_only, mono))
+        .map(|i| one_run(scenario, first_seed.wrapping_add(i), laser_only, opts))
         .collect::<Result<_, _>>()?;
     let laser: Vec<&RunSteps> = results.iter().map(|r| &r.0).collect();
     let mono: Vec<&RunSteps> = results.iter().filter_map(|r| r.1.as_ref()).collect();
@@ -468,6 +512,8 @@ pub fn run_with(
         runs,
         first_seed,
         laser_only,
+        laser_options: opts.laser.clone(),
+        monocular_options: (!laser_only).then(|| opts.monocular.clone()),
         laser_ekf: consistency("laser_ekf", &laser),
         monocular_eif: (!laser_only).then(|| consistency("monocular_eif", &mono)),
     })
@@ -565,6 +611,29 @@ fn figure(report: &MonteCarloReport) -> PanelsFigure {
     }
 }
 
+/// The options of `value` that differ from `default`, as `path=value` (leaves of the JSON
+/// trees, nested names joined by dots).
+fn option_changes(
+    path: &str,
+    value: &serde_json::Value,
+    default: &serde_json::Value,
+    out: &mut Vec<String>,
+) {
+    match (value, default) {
+        (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
+            for (k, v) in a {
+                let p = format!("{path}.{k}");
+                match b.get(k) {
+                    Some(d) => option_changes(&p, v, d, out),
+                    None => out.push(format!("`{p}={v}`")),
+                }
+            }
+        }
+        (a, b) if a != b => out.push(format!("`{path}={a}`")),
+        _ => {}
+    }
+}
+
 /// The report as a Markdown section.
 pub fn markdown(report: &MonteCarloReport) -> String {
     use std::fmt::Write as _;
@@ -577,9 +646,31 @@ pub fn markdown(report: &MonteCarloReport) -> String {
         report.first_seed,
         report.first_seed.wrapping_add(report.runs as u64 - 1)
     );
+    let mut changed = Vec::new();
+    if let (Ok(a), Ok(b)) = (
+        serde_json::to_value(&report.laser_options),
+        serde_json::to_value(laser_ekf::LaserEkfOptions::default()),
+    ) {
+        option_changes("laser", &a, &b, &mut changed);
+    }
+    if let Some(m) = &report.monocular_options
+        && let (Ok(a), Ok(b)) = (
+            serde_json::to_value(m),
+            serde_json::to_value(monocular_eif::MonocularEifOptions::default()),
+        )
+    {
+        option_changes("monocular", &a, &b, &mut changed);
+    }
+    if !changed.is_empty() {
+        let _ = writeln!(
+            s,
+            "Options changed from the defaults: {}.\n",
+            changed.join(", ")
+        );
+    }
     let _ = writeln!(
         s,
-        "| experiment | ANEES | 95% bounds | verdict | steps inside band | above | below | median run NEES | runs above their bound | runs diverged (RMS > {:.0} cm) |\n|---|---|---|---|---|---|---|---|---|---|",
+        "| experiment | ANEES | 95% bounds | verdict | 95% interval from the runs' spread | steps inside band | above | below | median run NEES | runs above their bound | runs diverged (RMS > {:.0} cm) |\n|---|---|---|---|---|---|---|---|---|---|---|",
         100.0 * DIVERGED_RMS
     );
     for c in std::iter::once(&report.laser_ekf).chain(report.monocular_eif.as_ref()) {
@@ -596,12 +687,14 @@ pub fn markdown(report: &MonteCarloReport) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {:.3} | [{:.3}, {:.3}] | {} | {:.1} % | {:.1} % | {:.1} % | {:.3} | {} | {} |",
+            "| {} | {:.3} | [{:.3}, {:.3}] | {} | [{:.2}, {:.2}] | {:.1} % | {:.1} % | {:.1} % | {:.3} | {} | {} |",
             c.experiment,
             c.anees,
             c.anees_bounds.0,
             c.anees_bounds.1,
             verdict,
+            c.anees_run_interval.0,
+            c.anees_run_interval.1,
             100.0 * c.steps_inside,
             100.0 * c.steps_above,
             100.0 * c.steps_below,
@@ -839,14 +932,8 @@ mod tests {
         if let Some(v) = env("MC_PASSES").and_then(|v| v.parse().ok()) {
             o.relinearized_passes = v;
         }
-        if let Some(v) = env("MC_FULLROT") {
-            o.full_rotation_variance = v == "1";
-        }
         if let Some(v) = env("MC_FLOOR_DEG").and_then(|v| v.parse::<f64>().ok()) {
             o.bearing_sigma_floor = v.to_radians();
-        }
-        if let Some(v) = env("MC_TSCALE").and_then(|v| v.parse().ok()) {
-            o.translation_noise_scale = v;
         }
         if let Some(v) = env("MC_ALPHA").and_then(|v| v.parse().ok()) {
             o.alpha = v;
@@ -865,12 +952,12 @@ mod tests {
             .and_then(|s| s.parse().ok())
             .unwrap_or(50);
         let sc = cps_sim::Scenario::cps_lab().unwrap();
-        let mut acc: Vec<[f64; 6]> = Vec::new();
+        let mut acc: Vec<[f64; 9]> = Vec::new();
         for seed in 1..=runs {
             let exp = cps_sim::simulate_laser_only(&sc, seed).unwrap();
             let ds = cps_sim::to_dataset(&exp);
             if acc.is_empty() {
-                acc = vec![[0.0; 6]; ds.steps()];
+                acc = vec![[0.0; 9]; ds.steps()];
             }
             for k in 1..ds.steps() {
                 let (u, q) = crate::experiments::odometry_increment(&ds, k);
@@ -887,6 +974,9 @@ mod tests {
                 a[3] += q[(2, 2)].sqrt();
                 a[4] += (d.x * d.x + d.y * d.y).sqrt();
                 a[5] += (q[(0, 0)] + q[(1, 1)]).sqrt();
+                for i in 0..3 {
+                    a[6 + i] += e[i] * e[i] / q[(i, i)];
+                }
             }
         }
         let n = runs as f64;
@@ -895,13 +985,16 @@ mod tests {
             tot += a[0];
             let u = exp_cmd(&sc, k);
             println!(
-                "k {k:2} cmd {u} nees {:7.2}  mean eφ {:+.3}° rms eφ {:.3}° σφ {:.3}°  |exy| {:.4} σxy {:.4}",
+                "k {k:2} cmd {u} nees {:7.2}  mean eφ {:+.3}° rms eφ {:.3}° σφ {:.3}°  |exy| {:.4} σxy {:.4}  e²/σ² x {:.2} y {:.2} φ {:.2}",
                 a[0] / n,
                 (a[1] / n).to_degrees(),
                 (a[2] / n).sqrt().to_degrees(),
                 (a[3] / n).to_degrees(),
                 a[4] / n,
-                a[5] / n
+                a[5] / n,
+                a[6] / n,
+                a[7] / n,
+                a[8] / n
             );
         }
         println!(
@@ -934,7 +1027,11 @@ mod tests {
             .ok()
             .and_then(|s| s.parse().ok())
             .unwrap_or(1);
-        let rep = run_with(&sc, runs, first, laser_only, &diag_options()).unwrap();
+        let opts = StudyOptions {
+            monocular: diag_options(),
+            ..StudyOptions::default()
+        };
+        let rep = run_with(&sc, runs, first, laser_only, &opts).unwrap();
         println!("{} runs in {:.1} s", runs, t.elapsed().as_secs_f64());
         write(Path::new(&out), &rep).unwrap();
         println!("{}", markdown(&rep));

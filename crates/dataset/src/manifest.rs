@@ -154,37 +154,112 @@ impl Default for Frames {
     }
 }
 
-/// Odometry error model: the covariance of one step's motion `u = ⊖x_{k−1} ⊕ x_k`, in the
-/// frame of the robot at step k−1, is diagonal with
-/// `σx = σy = translation_per_metre·d + translation_floor`,
-/// `σφ = rotation_per_radian·|Δφ| + rotation_per_metre·d + rotation_floor`
-/// (d = travelled distance in m, Δφ = turned angle in rad).
+/// Odometry error model: the rotate–translate–rotate model (Thrun, Burgard, Fox 2005, §5.4)
+/// of one step's motion `u = ⊖x_{k−1} ⊕ x_k`, with the translation an arc.
+///
+/// `u` is decomposed into a first rotation `δ1 = atan2(u_y, u_x)`, a translation of length
+/// `d = ‖(u_x, u_y)‖` and a second rotation `δ2 = u_φ − δ1`. The errors are independent and
+/// zero-mean:
+///
+/// ```text
+/// σ_δi² = (rotation_per_radian · |δi|)² + ½ rotation_floor²     each rotation
+/// σ_d²  = (translation_per_metre · d)²                          the distance
+/// σ_ε²  = (rotation_per_metre · d)²                             the heading change while driving
+/// ```
+///
+/// A heading change ε while driving bends the path into an arc: the robot ends `d·ε/2` to
+/// the side of the chord, turned by ε (a differential drive whose wheels disagree drives an
+/// arc). So a straight step's heading error has
+/// `σφ² = (rotation_per_metre · d)² + rotation_floor²`, a turn's adds
+/// `(rotation_per_radian · |δ|)²`, and the lateral error is the one a heading error made
+/// while turning or driving puts on the translation, with its correlation with the heading.
+/// The error of `(x, y, φ)` follows through the Jacobian, plus an isotropic variance on x
+/// and y of
+///
+/// ```text
+/// (translation_per_radian · |δ1|)² + (translation_per_radian · |δ2|)² + translation_floor²
+/// ```
+///
+/// the wheels of a differential drive turning in place do not travel exactly opposite
+/// distances, so a rotation also moves the robot (the floor also keeps the covariance
+/// positive definite for a rotation in place).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OdometryNoise {
-    /// σ of x and y per metre travelled (m/m).
+    /// σ of the travelled distance per metre travelled (m/m).
     pub translation_per_metre: f64,
     /// σ of x and y added to every step (m).
     #[serde(default)]
     pub translation_floor: f64,
-    /// σ of φ per radian turned (rad/rad).
+    /// σ of x and y per radian of each rotation (m/rad): the robot's displacement while it
+    /// turns. 0 when absent.
+    #[serde(default)]
+    pub translation_per_radian: f64,
+    /// σ of a rotation per radian turned (rad/rad).
     pub rotation_per_radian: f64,
-    /// σ of φ per metre travelled (rad/m).
+    /// σ of the heading per metre travelled (rad/m).
     #[serde(default)]
     pub rotation_per_metre: f64,
-    /// σ of φ added to every step (rad).
+    /// σ of the heading added to every step (rad).
     #[serde(default)]
     pub rotation_floor: f64,
 }
 
 impl OdometryNoise {
-    /// The 3 × 3 covariance (diagonal) of the relative motion `u` (x, y in m, φ in rad).
+    /// The covariance of the increment's error `d_u` in `u = û ⊕ d_u` (x, y in m, φ in rad):
+    /// the perturbation in the frame of the robot at step k, as the SPmodel and the filters
+    /// take it. The same error as an additive one on `(x, y, φ)` in the frame of step k−1
+    /// is `R Qᵣ Rᵀ`, R the rotation by `û_φ`.
+    ///
+    /// A translation shorter than 1 mm is treated as a rotation in place (δ1 = 0); a
+    /// backward translation (|δ1| > π/2) as a forward one with the smaller equivalent δ1.
     pub fn covariance(&self, u: &Location) -> nalgebra::Matrix3<f64> {
+        use cps_spmodel::normalize_angle;
+        use std::f64::consts::{FRAC_PI_2, PI};
         let d = u.x.hypot(u.y);
-        let st = self.translation_per_metre * d + self.translation_floor;
-        let sr = self.rotation_per_radian * u.phi.abs()
-            + self.rotation_per_metre * d
-            + self.rotation_floor;
-        nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(st * st, st * st, sr * sr))
+        let (d1, d2) = if d > 1e-3 {
+            let d1 = u.y.atan2(u.x);
+            let d1 = if d1.abs() > FRAC_PI_2 {
+                normalize_angle(d1 + PI)
+            } else {
+                d1
+            };
+            (d1, normalize_angle(u.phi - d1))
+        } else {
+            (0.0, u.phi)
+        };
+        let vf = 0.5 * self.rotation_floor.powi(2);
+        let v1 = (self.rotation_per_radian * d1).powi(2) + vf;
+        let v2 = (self.rotation_per_radian * d2).powi(2) + vf;
+        let vd = (self.translation_per_metre * d).powi(2);
+        let ve = (self.rotation_per_metre * d).powi(2);
+        // The chord d (cos θ, sin θ), θ its direction (δ1, or δ1 + π backwards: the same
+        // line, so the same Jacobian up to the sign of d). Columns: δ1, d, ε, δ2.
+        let (s, c) = u.y.atan2(u.x).sin_cos();
+        let j = nalgebra::Matrix3x4::new(
+            -d * s,
+            c,
+            -0.5 * d * s,
+            0.0,
+            d * c,
+            s,
+            0.5 * d * c,
+            0.0,
+            1.0,
+            0.0,
+            1.0,
+            1.0,
+        );
+        let m = nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(v1, vd, ve, v2));
+        let f = self.translation_floor.powi(2)
+            + (self.translation_per_radian * d1).powi(2)
+            + (self.translation_per_radian * d2).powi(2);
+        let q = j * m * j.transpose()
+            + nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(f, f, 0.0));
+        // From the frame of step k−1 to the new robot frame: d_u ≈ J2⊕{û, 0}⁻¹ δu, a
+        // rotation by −û_φ of x and y.
+        let r = cps_spmodel::j2_compose(&Location::new(0.0, 0.0, -u.phi), &Location::identity());
+        let q = r * q * r.transpose();
+        (q + q.transpose()) * 0.5
     }
 }
 

@@ -45,6 +45,7 @@ fn full_dataset(steps: usize) -> Dataset {
     m.odometry = Some(OdometryNoise {
         translation_per_metre: 0.02,
         translation_floor: 0.001,
+        translation_per_radian: 0.002,
         rotation_per_radian: 0.03,
         rotation_per_metre: 0.01,
         rotation_floor: 0.0005,
@@ -692,12 +693,10 @@ fn odometry_steps_compose_back_to_the_odometric_locations() {
         let (u, cov) = ds.odometry_step(k).unwrap();
         x = x.compose(&u);
         assert!(x.distance(&ds.trajectory[k].odometry) < 1e-12);
+        // The manifest's model (tested against sampling in tests/odometry_model.rs).
         let c = cov.unwrap();
-        let d = u.x.hypot(u.y);
-        let st = 0.02 * d + 0.001;
-        approx::assert_relative_eq!(c[(0, 0)], st * st, max_relative = 1e-12);
-        let sr = 0.03 * u.phi.abs() + 0.01 * d + 0.0005;
-        approx::assert_relative_eq!(c[(2, 2)], sr * sr, max_relative = 1e-12);
-        assert!(c[(0, 1)].abs() < 1e-300);
+        let want = ds.manifest.odometry.as_ref().unwrap().covariance(&u);
+        assert_eq!(c, want);
+        assert!(nalgebra::SymmetricEigen::new(c).eigenvalues.min() > 0.0);
     }
 }

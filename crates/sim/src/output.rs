@@ -26,13 +26,23 @@ fn ds_err(e: cps_dataset::DatasetError) -> SimError {
     SimError::Dataset(e.to_string())
 }
 
-/// A diagonal, linear-in-distance bound of the odometry error in the dataset's
-/// [`OdometryNoise`] form, fitted at the scenario's step length: random wheel noise and the
-/// systematic scale and wheel-base errors together.
+/// The dataset's rotate–translate–rotate [`OdometryNoise`] model of the simulated odometry,
+/// fitted at the scenario's step length so that each σ is the RMS error, random wheel noise
+/// and the systematic scale and wheel-base errors together (the systematic part is the same
+/// in every run of a scenario, so over many seeds it is one more error the model must
+/// cover; a filter cannot tell it from noise).
 ///
-/// For a straight step d: `σφ² = 2σ_w² d / b² + ((e_R − e_L) d / b)²`,
-/// `σxy² = σ_w² d / 2 + ((e_R + e_L) d / 2)² + (d σφ / 2)²`; for a turn θ in place:
-/// `σφ² = σ_w² θ / b + (((e_R + e_L)/2 − e_b) θ)²` at θ = 90°.
+/// With wheel base b, wheel noise `σ_w` (variance `σ_w²` per metre of each wheel's travel) and
+/// scale errors `e_R`, `e_L`, `e_b`:
+/// - the heading error of a straight step d: `σφ² = 2σ_w² d / b² + ((e_R − e_L) d / b)²`;
+/// - the error of its distance: `σ_d² = σ_w² d / 2 + ((e_R + e_L) d / 2)²`;
+/// - a rotation θ in place: `σθ² = σ_w² θ / b + (((e_R + e_L)/2 − e_b) θ)²`, at θ = 90°;
+/// - the robot's displacement while it turns θ in place (the wheels travel `±bθ/2`, not
+///   exactly opposite): `σ² = σ_w² b θ / 4 + ((e_R − e_L) b θ / 4)²` along the heading,
+///   which sweeps θ; the model's isotropic form takes half of it on each axis, at θ = 90°.
+///
+/// The floors are small (0.5 mm, 0.01°): they only keep the covariance of a step without
+/// motion positive definite.
 pub fn odometry_noise(odo: &OdometrySpec, step_length: f64) -> OdometryNoise {
     let (b, sw) = (odo.wheel_base, odo.wheel_noise);
     let (er, el, eb) = (
@@ -42,16 +52,17 @@ pub fn odometry_noise(odo: &OdometrySpec, step_length: f64) -> OdometryNoise {
     );
     let d = step_length;
     let s_phi = (2.0 * sw * sw * d / (b * b) + ((er - el) * d / b).powi(2)).sqrt();
-    let s_xy =
-        (sw * sw * d / 2.0 + (0.5 * (er + el) * d).powi(2) + (d * s_phi / 2.0).powi(2)).sqrt();
+    let s_d = (sw * sw * d / 2.0 + (0.5 * (er + el) * d).powi(2)).sqrt();
     let th = std::f64::consts::FRAC_PI_2;
     let s_turn = (sw * sw * th / b + ((0.5 * (er + el) - eb) * th).powi(2)).sqrt();
+    let s_shift = (sw * sw * b * th / 4.0 + ((er - el) * b * th / 4.0).powi(2)).sqrt();
     OdometryNoise {
-        translation_per_metre: s_xy / d,
-        translation_floor: 0.001,
+        translation_per_metre: s_d / d,
+        translation_floor: 0.0005,
+        translation_per_radian: s_shift / (th * std::f64::consts::SQRT_2),
         rotation_per_radian: s_turn / th,
         rotation_per_metre: s_phi / d,
-        rotation_floor: 0.1f64.to_radians(),
+        rotation_floor: 0.01f64.to_radians(),
     }
 }
 

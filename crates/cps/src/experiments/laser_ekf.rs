@@ -32,8 +32,7 @@ use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{
-    Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
-    odometry_noise, step_err,
+    Association, ExperimentError, initial_location, odometry_increment, odometry_noise, step_err,
 };
 use crate::eval::{Innovation, StepEstimate, robot_covariance_world};
 
@@ -53,10 +52,13 @@ pub struct LaserEkfOptions {
     pub overlap_margin: f64,
     /// A floor (m) on the standard deviation of a local segment's lateral position `dy`, for
     /// errors that the per-scan fit does not see (the same surface irregularity, door
-    /// recess or mixed pixel biases every scan alike). Default 1.1 mm (with 0.55 mrad for
-    /// the angle): the values that bring the simulated lab's ANEES over 100 Monte Carlo runs
-    /// to 2.93 against [2.95, 3.05] (1.0 mm gives 3.16, 1.5 mm 2.48; docs/montecarlo.md).
-    /// [`LaserEkfOptions::real_log`] uses 3 mm and 0.1°.
+    /// recess or mixed pixel biases every scan alike), and for the EKF-SLAM linearisation
+    /// inconsistency: without floors the innovations are consistent (NIS per dof 1.008 over
+    /// 100 runs) while the state is not (ANEES 5.2, growing from the first steps: a heading
+    /// error committed while the map is young stays in it). Default 1.7 mm (with 0.85 mrad
+    /// for the angle): the values that bring the simulated lab's ANEES over 300 Monte Carlo
+    /// runs to 2.98 against [2.97, 3.03] (1.5 mm / 0.8 mrad gives 3.14, 1.1 mm / 0.55 mrad
+    /// 3.61; docs/montecarlo.md). [`LaserEkfOptions::real_log`] uses 3 mm and 0.1°.
     pub sigma_y_floor: f64,
     /// A floor (rad) on the standard deviation of a local segment's angle `dφ` (as above).
     pub sigma_phi_floor: f64,
@@ -196,8 +198,8 @@ impl Default for LaserEkfOptions {
             min_length: 0.3,
             min_new_length: 0.5,
             overlap_margin: 0.5,
-            sigma_y_floor: 0.0011,
-            sigma_phi_floor: 0.00055,
+            sigma_y_floor: 0.0017,
+            sigma_phi_floor: 0.00085,
             confirm_steps: 3,
             pre_gate: false,
             segmentation: SegmentationOptions::default(),
@@ -515,7 +517,7 @@ fn robust_increment(
         q + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr))
     };
     if jump || (zero && moving) {
-        let qp = odometry_covariance(previous, &odometry_noise(ds));
+        let qp = odometry_noise(ds).covariance(previous);
         let st = opts.replaced_sigma_translation;
         let sr = opts.replaced_sigma_rotation;
         let q =

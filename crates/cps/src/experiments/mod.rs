@@ -66,24 +66,17 @@ pub enum ExperimentError {
     },
 }
 
-/// The odometric increment `u_k = ⊖x_odo(k−1) ⊕ x_odo(k)` and its covariance.
-///
-/// The covariance follows the rotate–translate–rotate odometry model (Thrun, Burgard, Fox
-/// 2005, §5.4): `u` is decomposed into a first rotation `δ1 = atan2(u_y, u_x)`, a translation
-/// `d` and a second rotation `δ2 = u_φ − δ1`, each with an independent error whose σ grows
-/// with the turned angle and the travelled distance (the dataset's [`OdometryNoise`]
-/// coefficients, or 5 % / 2 % defaults); the covariance of `(x, y, φ)` follows through the
-/// Jacobian of `(δ1, d, δ2) ↦ (d cos δ1, d sin δ1, δ1 + δ2)`. Unlike a diagonal model, it
-/// carries the lateral error that a heading error made while turning puts on the
-/// translation that follows. The result is expressed in the new robot frame, as the filters
-/// expect (`u = û ⊕ d_u`, `d_u ~ N(0, Q)`).
+/// The odometric increment `u_k = ⊖x_odo(k−1) ⊕ x_odo(k)` and its covariance, from the
+/// dataset's rotate–translate–rotate [`OdometryNoise`] model (or [`odometry_noise`]'s
+/// defaults), expressed in the new robot frame as the filters expect (`u = û ⊕ d_u`,
+/// `d_u ~ N(0, Q)`).
 ///
 /// [`OdometryNoise`]: cps_dataset::OdometryNoise
 pub fn odometry_increment(ds: &Dataset, k: usize) -> (Location, Matrix3<f64>) {
     let a = ds.trajectory[k - 1].odometry;
     let b = ds.trajectory[k].odometry;
     let u = a.relative(&b);
-    (u, odometry_covariance(&u, &odometry_noise(ds)))
+    (u, odometry_noise(ds).covariance(&u))
 }
 
 /// The dataset's odometry error coefficients, or 5 % of the distance and 2 % of the angle
@@ -95,48 +88,11 @@ pub fn odometry_noise(ds: &Dataset) -> cps_dataset::OdometryNoise {
         .unwrap_or(cps_dataset::OdometryNoise {
             translation_per_metre: 0.05,
             translation_floor: 0.002,
+            translation_per_radian: 0.0,
             rotation_per_radian: 0.02,
             rotation_per_metre: 0.01,
             rotation_floor: 0.001,
         })
-}
-
-/// The covariance of an odometric increment under the rotate–translate–rotate model (see
-/// [`odometry_increment`]).
-pub fn odometry_covariance(u: &Location, n: &cps_dataset::OdometryNoise) -> Matrix3<f64> {
-    let d = u.x.hypot(u.y);
-    // Very short translations: a pure rotation, the heading of the translation undefined.
-    let (d1, d2) = if d > 1e-3 {
-        let d1 = u.y.atan2(u.x);
-        // Driving backwards is a rotation of ~π: take the smaller equivalent.
-        let d1 = if d1.abs() > std::f64::consts::FRAC_PI_2 {
-            cps_spmodel::normalize_angle(d1 + std::f64::consts::PI)
-        } else {
-            d1
-        };
-        (d1, cps_spmodel::normalize_angle(u.phi - d1))
-    } else {
-        (0.0, u.phi)
-    };
-    let s1 =
-        n.rotation_per_radian * d1.abs() + 0.5 * n.rotation_per_metre * d + 0.5 * n.rotation_floor;
-    let s2 =
-        n.rotation_per_radian * d2.abs() + 0.5 * n.rotation_per_metre * d + 0.5 * n.rotation_floor;
-    let st = n.translation_per_metre * d + n.translation_floor;
-    // (x, y, φ) = (d cos δ1, d sin δ1, δ1 + δ2), with the sign of d for backward motion.
-    let dir = u.y.atan2(u.x);
-    let (s, c) = dir.sin_cos();
-    let j = nalgebra::Matrix3::new(-d * s, c, 0.0, d * c, s, 0.0, 1.0, 0.0, 1.0);
-    let m = Matrix3::from_diagonal(&nalgebra::Vector3::new(s1 * s1, st * st, s2 * s2));
-    let q = j * m * j.transpose();
-    // A floor on the translation variance keeps Q positive definite for pure rotations.
-    let f = n.translation_floor * n.translation_floor;
-    let q = q + Matrix3::from_diagonal(&nalgebra::Vector3::new(f, f, 0.0));
-    // The filters take the error as a perturbation in the new robot frame,
-    // u = û ⊕ d_u: d_u ≈ J2⊕{û, 0}⁻¹ δu, a rotation by −û_φ.
-    let r = cps_spmodel::j2_compose(&Location::new(0.0, 0.0, -u.phi), &Location::identity());
-    let q = r * q * r.transpose();
-    (q + q.transpose()) * 0.5
 }
 
 /// The initial robot location: the true one when known (the paper starts from the measured

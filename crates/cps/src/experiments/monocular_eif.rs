@@ -27,10 +27,7 @@ use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
 use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
-use super::{
-    Association, ExperimentError, initial_location, odometry_covariance, odometry_increment,
-    odometry_noise, step_err, to_dyn,
-};
+use super::{Association, ExperimentError, initial_location, odometry_increment, step_err, to_dyn};
 use crate::eval::{Innovation, StepEstimate, robot_covariance_world};
 
 /// Options of the monocular experiment.
@@ -74,20 +71,6 @@ pub struct MonocularEifOptions {
     /// Extra JCBB passes re-linearised at the estimate corrected by the previous pass's
     /// hypothesis (`cps_association::jcbb_relinearized`); 0 for plain JCBB.
     pub relinearized_passes: usize,
-    /// Put the full per-metre and floor rotation variance of the dataset's odometry model on
-    /// *each* of the two rotations of the rotate–translate–rotate model (the shared
-    /// [`super::odometry_covariance`] gives each half the σ, so a straight step's heading
-    /// variance is half of what the coefficients state; measured on the simulator, see
-    /// docs/montecarlo.md).
-    pub full_rotation_variance: bool,
-    /// Factor on the dataset's translation σ per metre (and floor) in the odometry model.
-    /// The manifest's figure bounds the error of x and y; the rotate–translate–rotate model
-    /// uses it along the translation and derives the lateral error from the first rotation
-    /// again, so 1 counts the lateral part twice. Default 0.6: the simulator's along-track
-    /// error is `σ_w √(d/2)` ≈ 3.2 mm per 0.58 m step, 0.55 of its manifest figure
-    /// (the lateral part is the rest); measured, the increments' xy errors were ≈ 0.65 of
-    /// the σ the unscaled model reports.
-    pub translation_noise_scale: f64,
     /// Association recovery: when the JCBB (or nearest-neighbour) hypothesis pairs fewer
     /// than this share of the step's rays (with at least 4 rays), the prediction's
     /// covariance is inflated by `recovery_inflation` and the association retried; the
@@ -118,8 +101,6 @@ impl Default for MonocularEifOptions {
             },
             jcbb: JcbbOptions::default(),
             relinearized_passes: 0,
-            full_rotation_variance: true,
-            translation_noise_scale: 0.6,
             recovery_fraction: 0.5,
             recovery_inflation: 4.0,
         }
@@ -322,15 +303,7 @@ pub fn run_with_progress(
     for k in 0..ds.trajectory.len() {
         let err = step_err(k);
         if k > 0 {
-            let mut n = odometry_noise(ds);
-            if opts.full_rotation_variance {
-                n.rotation_per_metre *= std::f64::consts::SQRT_2;
-                n.rotation_floor *= std::f64::consts::SQRT_2;
-            }
-            n.translation_per_metre *= opts.translation_noise_scale;
-            n.translation_floor *= opts.translation_noise_scale;
-            let (u, _) = odometry_increment(ds, k);
-            let q = odometry_covariance(&u, &n);
+            let (u, q) = odometry_increment(ds, k);
             eif.predict(u, q).map_err(|e| err(&e))?;
             last_q = Some(q);
         }
