@@ -79,15 +79,18 @@ pub fn odometry_increment(ds: &Dataset, k: usize) -> (Location, Matrix3<f64>) {
     (u, odometry_noise(ds).covariance(&u))
 }
 
-/// The dataset's odometry error coefficients, or 5 % of the distance and 2 % of the angle
-/// when the manifest has none.
+/// The dataset's odometry error coefficients, or, when the manifest has none, 5 % of the
+/// distance, 2 % of the angle, 0.01 rad per metre and a 4 mm / 1 mrad floor. (On the MIT
+/// CSAIL log, whose import has no model, a 2 mm floor gives a relative-pose error of
+/// 0.0357 m / 0.586°, 4 mm 0.0333 m / 0.564°: the scan matcher's prior must not be too sure
+/// of small steps.)
 pub fn odometry_noise(ds: &Dataset) -> cps_dataset::OdometryNoise {
     ds.manifest
         .odometry
         .clone()
         .unwrap_or(cps_dataset::OdometryNoise {
             translation_per_metre: 0.05,
-            translation_floor: 0.002,
+            translation_floor: 0.004,
             translation_per_radian: 0.0,
             rotation_per_radian: 0.02,
             rotation_per_metre: 0.01,
