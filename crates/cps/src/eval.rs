@@ -192,7 +192,18 @@ pub fn evaluate(steps: &[StepEstimate]) -> Option<TrajectoryEvaluation> {
 /// The two-sided `p` interval of the mean of `n` independent χ²(dof) variables:
 /// `[χ²_{(1−p)/2}(n·dof), χ²_{(1+p)/2}(n·dof)] / n`.
 pub fn chi2_mean_bounds(dof: usize, n: usize, p: f64) -> (f64, f64) {
-    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
+    if dof * n == 1 {
+        // χ²(1) is the square of a standard normal: its quantile at q is Φ⁻¹((1 + q)/2)²
+        // (statrs 0.18 returns NaN for the lower χ²(1) quantiles).
+        return match Normal::new(0.0, 1.0) {
+            Ok(z) => {
+                let q = |a: f64| z.inverse_cdf(0.5 * (1.0 + a)).powi(2);
+                (q(0.5 * (1.0 - p)), q(0.5 * (1.0 + p)))
+            }
+            Err(_) => (f64::NAN, f64::NAN),
+        };
+    }
     let k = (dof * n) as f64;
     match ChiSquared::new(k) {
         Ok(d) => (
@@ -208,6 +219,19 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn chi2_bounds_of_one_dof_are_the_normal_ones() {
+        // χ²(1) at 2.5 % and 97.5 %: 0.000982 and 5.024.
+        let (lo, hi) = chi2_mean_bounds(1, 1, 0.95);
+        assert!(
+            (lo - 0.000_982).abs() < 1e-5 && (hi - 5.024).abs() < 1e-3,
+            "{lo} {hi}"
+        );
+        // Continuous with the χ² quantiles of 2 dof.
+        let (lo2, hi2) = chi2_mean_bounds(2, 1, 0.95);
+        assert!(lo2.is_finite() && lo < lo2 && hi < hi2, "{lo2} {hi2}");
+    }
 
     #[test]
     fn chi2_bounds_match_design_table() {

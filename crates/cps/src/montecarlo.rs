@@ -440,21 +440,11 @@ fn run_interval(runs: &[(f64, usize)]) -> (f64, f64) {
 }
 
 /// The 95 % interval of `Σ NIS / Σ dof` for `dof` pooled degrees of freedom (NaN for 0).
-/// For one dof the lower χ²(1) quantile comes from the normal one, `Φ⁻¹(½ + 0.0125)²`
-/// (statrs 0.18 returns NaN there).
 fn nis_bounds(dof: usize) -> (f64, f64) {
-    use statrs::distribution::{ContinuousCDF, Normal};
     if dof == 0 {
         return (f64::NAN, f64::NAN);
     }
-    let (lo, hi) = chi2_mean_bounds(1, dof, 0.95);
-    if dof == 1 && !lo.is_finite() {
-        let z = Normal::new(0.0, 1.0)
-            .map(|n| n.inverse_cdf(0.5 + 0.25 * (1.0 - 0.95)))
-            .unwrap_or(f64::NAN);
-        return (z * z, hi);
-    }
-    (lo, hi)
+    chi2_mean_bounds(1, dof, 0.95)
 }
 
 /// The options of both experiments in a study (each experiment's defaults by default).

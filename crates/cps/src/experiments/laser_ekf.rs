@@ -32,7 +32,8 @@ use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{
-    Association, ExperimentError, initial_location, odometry_increment, odometry_noise, step_err,
+    Association, ExperimentError, RecoveryPolicy, initial_location, odometry_increment,
+    odometry_noise, recover_association, step_err,
 };
 use crate::eval::{Innovation, StepEstimate, robot_covariance_world};
 
@@ -144,10 +145,11 @@ pub struct LaserEkfOptions {
     /// See `duplicate_distance` (rad).
     pub duplicate_angle: f64,
     /// When fewer than `recovery_min_pairings` local segments pair although the map has
-    /// candidates for them, the step's prediction covariance is added again
-    /// `recovery_inflation − 1` times (σ × √inflation, compounding over up to
-    /// `recovery_attempts` tries) and the association retried; the inflated state is kept
-    /// only if more segments pair. ≤ 1 disables it. The
+    /// candidates for them, the step's odometry covariance is added again
+    /// `recovery_inflation^a − 1` times at attempt a (up to `recovery_attempts`) and the
+    /// association retried; an inflated state is kept only if more segments pair
+    /// (`experiments::recover_association`, shared with the monocular EIF). ≤ 1 disables
+    /// it. The
     /// simulated odometry's heading errors have a heavy tail (2.5 % of the steps beyond 3σ,
     /// up to 5σ, from the per-run wheel scale errors): without the retry such a step pairs
     /// nothing, adds the walls again as new features, and the filter goes on, confident,
@@ -277,12 +279,52 @@ pub struct LaserEkfResult {
     pub association: Association,
 }
 
+/// Where an observed segment (world frame: endpoints `a`, `b`, direction `phi`) lies against
+/// a map segment `m`: the one geometry the candidate selection, the overlap test of the
+/// pairing model and the duplicate-wall guard share.
+#[derive(Debug, Clone, Copy)]
+struct Placement {
+    /// Its extent along `m`'s line overlaps `m`'s extent widened by the margin on each side.
+    overlaps: bool,
+    /// Distance of its nearer endpoint from `m`'s line (m).
+    near: f64,
+    /// Distance of its farther endpoint from `m`'s line (m).
+    far: f64,
+    /// |angle| between its direction and `m`'s (rad, in [0, π]).
+    angle: f64,
+}
+
+fn placement(a: &Vector2<f64>, b: &Vector2<f64>, phi: f64, m: &Segment, margin: f64) -> Placement {
+    let l = m.edge.loc;
+    let (pa, pb) = (l.inverse_transform_point(a), l.inverse_transform_point(b));
+    let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
+    Placement {
+        overlaps: hi >= m.start - margin && lo <= m.end + margin,
+        near: pa.y.abs().min(pb.y.abs()),
+        far: pa.y.abs().max(pb.y.abs()),
+        angle: normalize_angle(phi - l.phi).abs(),
+    }
+}
+
+/// An observed segment in the world frame at the current robot estimate: endpoints and
+/// direction.
+type WorldSegment = (Vector2<f64>, Vector2<f64>, f64);
+
+fn to_world(x_wr: &Location, s: &Segment) -> WorldSegment {
+    let (a, b) = s.endpoints();
+    (
+        x_wr.transform_point(&a),
+        x_wr.transform_point(&b),
+        x_wr.compose(&s.edge.loc).phi,
+    )
+}
+
 /// A pairing model for segments: the SPmodel edge–edge model plus an overlap test of the
 /// extents.
 struct SegmentModel {
     inner: EntityModel,
-    /// Observed endpoints in the world frame (at the current robot estimate).
-    obs_world: Vec<(Vector2<f64>, Vector2<f64>)>,
+    /// Observed segments in the world frame (at the current robot estimate).
+    obs_world: Vec<WorldSegment>,
     /// Map segments (world frame).
     map: Vec<Segment>,
     margin: f64,
@@ -290,14 +332,10 @@ struct SegmentModel {
 
 impl SegmentModel {
     fn overlaps(&self, i: usize, j: usize) -> bool {
-        let (Some((a, b)), Some(s)) = (self.obs_world.get(i), self.map.get(j)) else {
+        let (Some((a, b, phi)), Some(s)) = (self.obs_world.get(i), self.map.get(j)) else {
             return false;
         };
-        let l = s.edge.loc;
-        let ta = l.inverse_transform_point(a).x;
-        let tb = l.inverse_transform_point(b).x;
-        let (lo, hi) = (ta.min(tb), ta.max(tb));
-        hi >= s.start - self.margin && lo <= s.end + self.margin
+        placement(a, b, *phi, s, self.margin).overlaps
     }
 }
 
@@ -357,17 +395,10 @@ fn duplicates_a_wall(
     map: &[Segment],
     opts: &LaserEkfOptions,
 ) -> bool {
-    let (a, b) = s.endpoints();
-    let (a, b) = (x_wr.transform_point(&a), x_wr.transform_point(&b));
-    let phi = x_wr.compose(&s.edge.loc).phi;
+    let (a, b, phi) = to_world(x_wr, s);
     map.iter().any(|m| {
-        let l = m.edge.loc;
-        let (pa, pb) = (l.inverse_transform_point(&a), l.inverse_transform_point(&b));
-        let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
-        hi >= m.start
-            && lo <= m.end
-            && pa.y.abs().max(pb.y.abs()) < opts.duplicate_distance
-            && normalize_angle(phi - l.phi).abs() < opts.duplicate_angle
+        let p = placement(&a, &b, phi, m, 0.0);
+        p.overlaps && p.far < opts.duplicate_distance && p.angle < opts.duplicate_angle
     })
 }
 
@@ -388,30 +419,14 @@ fn associate(
     let mut pairing: Vec<Option<usize>> = vec![None; local.len()];
     let mut candidates = 0;
     if !map.is_empty() && !local.is_empty() {
-        let obs_world: Vec<(Vector2<f64>, Vector2<f64>)> = local
-            .iter()
-            .map(|s| {
-                let (a, b) = s.endpoints();
-                (x_wr.transform_point(&a), x_wr.transform_point(&b))
-            })
-            .collect();
-        let obs_phi: Vec<f64> = local
-            .iter()
-            .map(|s| x_wr.compose(&s.edge.loc).phi)
-            .collect();
+        let obs_world: Vec<WorldSegment> = local.iter().map(|s| to_world(&x_wr, s)).collect();
         let mut cand = Vec::new();
         let mut segs = Vec::new();
         for j in 0..map.len() {
             let sg = map.segment(j).map_err(|e| err(&e))?;
-            let l = sg.edge.loc;
-            let near = obs_world.iter().zip(&obs_phi).any(|((a, b), phi)| {
-                let pa = l.inverse_transform_point(a);
-                let pb = l.inverse_transform_point(b);
-                let (lo, hi) = (pa.x.min(pb.x), pa.x.max(pb.x));
-                hi >= sg.start - opts.overlap_margin
-                    && lo <= sg.end + opts.overlap_margin
-                    && pa.y.abs().min(pb.y.abs()) < opts.candidate_distance
-                    && normalize_angle(phi - l.phi).abs() < opts.candidate_angle
+            let near = obs_world.iter().any(|(a, b, phi)| {
+                let p = placement(a, b, *phi, &sg, opts.overlap_margin);
+                p.overlaps && p.near < opts.candidate_distance && p.angle < opts.candidate_angle
             });
             if near {
                 cand.push(j);
@@ -778,33 +793,26 @@ pub fn run_with_progress(
             record.segments = local.len();
             let (mut pairing, candidates) = associate(&map, &local, &gate, opts, &mut record, k)?;
             // Recovery: fewer than `recovery_min_pairings` segments paired although the map
-            // has candidates for them — the prediction is likely off by more than its
-            // covariance allows (the odometry's heavy tail). Inflate the prediction's
-            // covariance (extra process noise at this step) and associate again; the
-            // inflated state is kept only if more segments pair, rather than adding the
-            // walls as new copies.
-            let paired_now = |p: &[Option<usize>]| p.iter().filter(|o| o.is_some()).count();
-            let mut attempts = 0;
-            while opts.recovery_inflation > 1.0
-                && attempts < opts.recovery_attempts
-                && candidates > 0
-                && paired_now(&pairing) < opts.recovery_min_pairings
-                && local.len() >= paired_now(&pairing) + 2
-                && let Some(q) = last_q
-            {
-                attempts += 1;
-                let mut trial = map.clone();
-                trial
-                    .predict(Location::identity(), q * (opts.recovery_inflation - 1.0))
-                    .map_err(|e| err(&e))?;
-                let retry = associate(&trial, &local, &gate, opts, &mut record, k)?.0;
-                if paired_now(&retry) > paired_now(&pairing) {
-                    map = trial;
-                    pairing = retry;
-                    record.recoveries += 1;
-                    break;
-                }
-                last_q = Some(q * opts.recovery_inflation);
+            // has candidates for them (see `LaserEkfOptions::recovery_inflation`).
+            if let Some(q) = last_q {
+                let paired_now = |p: &Vec<Option<usize>>| p.iter().filter(|o| o.is_some()).count();
+                record.recoveries += recover_association(
+                    &mut map,
+                    &mut pairing,
+                    RecoveryPolicy {
+                        q,
+                        inflation: opts.recovery_inflation,
+                        attempts: opts.recovery_attempts,
+                    },
+                    |p| {
+                        candidates > 0
+                            && paired_now(p) < opts.recovery_min_pairings
+                            && local.len() >= paired_now(p) + 2
+                    },
+                    paired_now,
+                    |m: &mut SpMap, dq| m.predict(Location::identity(), dq).map_err(|e| err(&e)),
+                    |m: &SpMap| Ok(associate(m, &local, &gate, opts, &mut record, k)?.0),
+                )?;
             }
             let mut obs = Vec::new();
             for (i, s) in local.iter().enumerate() {

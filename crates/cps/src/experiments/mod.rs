@@ -115,7 +115,115 @@ pub(crate) fn step_err(step: usize) -> impl Fn(&dyn std::fmt::Display) -> Experi
     }
 }
 
+/// How an association recovery widens the prediction (see [`recover_association`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RecoveryPolicy {
+    /// The step's odometry covariance (in the new robot frame, as `predict` takes it).
+    pub q: Matrix3<f64>,
+    /// Factor on the prediction covariance per attempt (≤ 1 disables the recovery).
+    pub inflation: f64,
+    /// Attempts at most.
+    pub attempts: usize,
+}
+
+/// Association recovery, shared by the experiments. When `needs(&hyp)` says the step's
+/// association paired too few observations — the prediction is likely off by more than its
+/// covariance allows (a heading error in the odometry's tail), so the true pairings fail
+/// the individual gate — the association is retried with a wider prediction: attempt `a`
+/// (1, 2, …) adds `(inflation^a − 1)·q` to the state *as predicted* (process noise at this
+/// step), and a retry is kept only if it pairs more observations than the best so far. The
+/// attempts stop when `needs` no longer holds. Returns the number of retries kept; `state`
+/// and `hyp` are the kept ones.
+///
+/// Without it, a laser step pairs nothing and adds the walls again as new features, and a
+/// monocular step fuses a small wrong hypothesis that happens to be jointly compatible; in
+/// both the filter goes on, confident, against the wrong features (docs/montecarlo.md).
+///
+/// # Errors
+/// The first error of `inflate` or `associate`.
+pub(crate) fn recover_association<S: Clone, H, E>(
+    state: &mut S,
+    hyp: &mut H,
+    policy: RecoveryPolicy,
+    needs: impl Fn(&H) -> bool,
+    paired: impl Fn(&H) -> usize,
+    mut inflate: impl FnMut(&mut S, Matrix3<f64>) -> Result<(), E>,
+    mut associate: impl FnMut(&S) -> Result<H, E>,
+) -> Result<usize, E> {
+    // A NaN factor disables the recovery too.
+    if policy.inflation.is_nan() || policy.inflation <= 1.0 || !needs(hyp) {
+        return Ok(0);
+    }
+    let predicted = state.clone();
+    let mut kept = 0;
+    let mut factor = 1.0;
+    for _ in 0..policy.attempts {
+        factor *= policy.inflation;
+        let mut trial = predicted.clone();
+        inflate(&mut trial, policy.q * (factor - 1.0))?;
+        let retry = associate(&trial)?;
+        if paired(&retry) > paired(hyp) {
+            *state = trial;
+            *hyp = retry;
+            kept += 1;
+            if !needs(hyp) {
+                break;
+            }
+        }
+    }
+    Ok(kept)
+}
+
 /// A 3 × 3 robot covariance as the dynamic matrix the association crate takes.
 pub(crate) fn to_dyn(m: &Matrix3<f64>) -> nalgebra::DMatrix<f64> {
     nalgebra::DMatrix::from_fn(3, 3, |i, j| m[(i, j)])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A toy filter: the state is the prediction's variance; the association pairs
+    /// `⌊variance⌋` observations of 10.
+    fn run(inflation: f64, attempts: usize, needed: usize) -> (f64, usize, usize, usize) {
+        let mut state = 1.0f64;
+        let mut hyp = 1usize;
+        let mut calls = 0;
+        let kept = recover_association(
+            &mut state,
+            &mut hyp,
+            RecoveryPolicy {
+                q: Matrix3::identity(),
+                inflation,
+                attempts,
+            },
+            |h: &usize| *h < needed,
+            |h: &usize| *h,
+            |s: &mut f64, dq: Matrix3<f64>| -> Result<(), ()> {
+                *s += dq[(0, 0)];
+                Ok(())
+            },
+            |s: &f64| {
+                calls += 1;
+                Ok((s.floor() as usize).min(10))
+            },
+        )
+        .unwrap();
+        (state, hyp, kept, calls)
+    }
+
+    #[test]
+    fn recovery_inflates_from_the_prediction_and_keeps_only_better_retries() {
+        // Attempt 1: variance 1 + 3 = 4 → 4 pairs (kept, still < 5 needed); attempt 2:
+        // 1 + 15 = 16 → 10 pairs (kept).
+        assert_eq!(run(4.0, 2, 5), (16.0, 10, 2, 2));
+        // Enough after the first retry: no second attempt.
+        assert_eq!(run(4.0, 2, 3), (4.0, 4, 1, 1));
+        // Not needed, or disabled: nothing is tried.
+        assert_eq!(run(4.0, 2, 1), (1.0, 1, 0, 0));
+        assert_eq!(run(1.0, 2, 5), (1.0, 1, 0, 0));
+        assert_eq!(run(f64::NAN, 2, 5), (1.0, 1, 0, 0));
+        // A factor that pairs no more is not kept.
+        assert_eq!(run(1.5, 1, 5), (1.0, 1, 0, 1));
+    }
 }

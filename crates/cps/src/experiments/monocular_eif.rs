@@ -27,7 +27,10 @@ use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
 use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
-use super::{Association, ExperimentError, initial_location, odometry_increment, step_err, to_dyn};
+use super::{
+    Association, ExperimentError, RecoveryPolicy, initial_location, odometry_increment,
+    recover_association, step_err, to_dyn,
+};
 use crate::eval::{Innovation, StepEstimate, robot_covariance_world};
 
 /// Options of the monocular experiment.
@@ -78,9 +81,12 @@ pub struct MonocularEifOptions {
     /// the gate (seed 54 of the Monte Carlo study: −3.0° at σ 0.9°) leaves the true pairings
     /// individually incompatible, and a small wrong hypothesis would be fused instead.
     pub recovery_fraction: f64,
-    /// Factor on the prediction covariance of a recovery attempt (up to two attempts,
-    /// compounding).
+    /// Factor on the prediction covariance per recovery attempt: attempt a adds the step's
+    /// odometry covariance `recovery_inflation^a − 1` times
+    /// (`experiments::recover_association`, shared with the laser EKF).
     pub recovery_inflation: f64,
+    /// Recovery attempts at most.
+    pub recovery_attempts: usize,
 }
 
 impl Default for MonocularEifOptions {
@@ -103,6 +109,7 @@ impl Default for MonocularEifOptions {
             relinearized_passes: 0,
             recovery_fraction: 0.5,
             recovery_inflation: 4.0,
+            recovery_attempts: 2,
         }
     }
 }
@@ -460,26 +467,26 @@ pub fn run_with_progress(
                         jcbb_complete = Some(c);
                     }
                     // Recovery (see `MonocularEifOptions::recovery_fraction`).
-                    let few = |h: &Hypothesis| {
-                        (h.pairs().len() as f64) < opts.recovery_fraction * rays.len() as f64
-                    };
-                    let mut factor = 1.0;
-                    for _ in 0..2 {
-                        let Some(q) = last_q else { break };
-                        if opts.recovery_inflation <= 1.0 || rays.len() < 4 || !few(&h) {
-                            break;
-                        }
-                        factor *= opts.recovery_inflation;
-                        let mut trial = eif.clone();
-                        trial
-                            .predict(Location::identity(), q * (factor - 1.0))
-                            .map_err(|e| err(&e))?;
-                        let (h2, ..) = associate(&trial)?;
-                        if h2.pairs().len() > h.pairs().len() {
-                            eif = trial;
-                            h = h2;
-                            recoveries += 1;
-                        }
+                    if let Some(q) = last_q {
+                        recoveries += recover_association(
+                            &mut eif,
+                            &mut h,
+                            RecoveryPolicy {
+                                q,
+                                inflation: opts.recovery_inflation,
+                                attempts: opts.recovery_attempts,
+                            },
+                            |h: &Hypothesis| {
+                                rays.len() >= 4
+                                    && (h.pairs().len() as f64)
+                                        < opts.recovery_fraction * rays.len() as f64
+                            },
+                            |h: &Hypothesis| h.pairs().len(),
+                            |e: &mut RobotEif, dq| {
+                                e.predict(Location::identity(), dq).map_err(|x| err(&x))
+                            },
+                            |e: &RobotEif| Ok(associate(e)?.0),
+                        )?;
                     }
                     let pairs = h.pairs();
                     if !pairs.is_empty() {
