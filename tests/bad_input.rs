@@ -511,7 +511,7 @@ fn cases(tmp: &Path) -> Vec<Case> {
     let sc_huge = sc("sc-huge", "name = \"x\"\n[world]\nwall_height = 1e999\n");
     let sc_nan = sc("sc-nan", "name = \"x\"\n[world]\nwall_height = nan\n");
     let sc_text = sc("sc-text", "this is not toml at all ][");
-    for (what, p) in [
+    let scenario_cases = [
         ("missing scenario", tmp.join("no-such.toml")),
         ("directory instead of scenario", dir_as_file.clone()),
         ("empty scenario", img_empty.clone()),
@@ -519,12 +519,42 @@ fn cases(tmp: &Path) -> Vec<Case> {
         ("huge number", sc_huge),
         ("NaN", sc_nan),
         ("not TOML", sc_text),
-    ] {
-        let ps = s(&p);
+    ];
+    for (what, p) in &scenario_cases {
+        let ps = s(p);
         add(
             &format!("simulate --scenario: {what}"),
             &["simulate", "--scenario", &ps],
             &ps,
+        );
+        add(
+            &format!("montecarlo --scenario: {what}"),
+            &[
+                "montecarlo",
+                "--runs",
+                "1",
+                "--laser-only",
+                "--scenario",
+                &ps,
+            ],
+            &ps,
+        );
+    }
+    // ---------------------------------------------------------------- option overrides
+    for (what, set) in [
+        ("unknown experiment", "radar.alpha=0.1"),
+        ("unknown option", "laser.no_such_option=1"),
+        ("ill-typed value", "laser.alpha=\"high\""),
+        ("not NAME=VALUE", "laser.alpha"),
+        (
+            "ill-typed nested value",
+            "monocular.iterated.max_iterations=-3",
+        ),
+    ] {
+        add(
+            &format!("montecarlo --set: {what}"),
+            &["montecarlo", "--runs", "1", "--laser-only", "--set", set],
+            set,
         );
     }
     v
