@@ -647,6 +647,7 @@ fn validate_manifest(path: &Path, m: &Manifest) -> Result<()> {
         for (f, v) in [
             ("odometry.translation_per_metre", o.translation_per_metre),
             ("odometry.translation_floor", o.translation_floor),
+            ("odometry.translation_per_radian", o.translation_per_radian),
             ("odometry.rotation_per_radian", o.rotation_per_radian),
             ("odometry.rotation_per_metre", o.rotation_per_metre),
             ("odometry.rotation_floor", o.rotation_floor),

@@ -453,6 +453,16 @@ fn inconsistent_content_is_invalid() {
     ds.map.walls[1].end = ds.map.walls[1].start;
     assert!(ds.validate().unwrap_err().to_string().contains("walls[1]"));
 
+    for f in [
+        |o: &mut cps_dataset::OdometryNoise| o.translation_per_radian = -0.1,
+        |o: &mut cps_dataset::OdometryNoise| o.rotation_floor = f64::NAN,
+    ] {
+        let mut ds = full_dataset(3);
+        f(ds.manifest.odometry.as_mut().unwrap());
+        let e = ds.validate().unwrap_err().to_string();
+        assert!(e.contains("odometry"), "{e}");
+    }
+
     let mut ds = full_dataset(3);
     ds.trajectory[2].time = -1.0;
     assert!(ds.validate().unwrap_err().to_string().contains("line 4"));
