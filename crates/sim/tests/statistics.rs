@@ -98,3 +98,45 @@ fn odometry_drifts_visibly_on_the_default_lab() {
     }
     assert!(worst < 20.0);
 }
+
+/// The odometry error model the simulator writes into the manifest
+/// (`output::odometry_noise`, the dataset's rotate–arc–rotate `OdometryNoise`) against the
+/// simulated increments: per step the NEES of `d_u = ⊖u_odo ⊕ u_true` with the model's
+/// covariance, averaged over seeds. The systematic wheel errors are the same in every seed,
+/// so a consistent model sits a little above 3 on straight steps (their −0.3° heading bias
+/// adds to the random error) and below it on turns (the bias has opposite signs on left and
+/// right turns, the model covers their RMS).
+#[test]
+fn the_manifest_odometry_model_covers_the_simulated_increments() {
+    let sc = Scenario::cps_lab().unwrap();
+    let world = cps_sim::world::World::build(&sc.world).unwrap();
+    let noise = cps_sim::output::odometry_noise(&sc.odometry, sc.trajectory.step_length);
+    let (mut straight, mut turns) = ((0.0, 0usize), (0.0, 0usize));
+    for seed in 1..=60 {
+        let tr = cps_sim::trajectory::build(&sc.trajectory, &sc.odometry, &world, seed).unwrap();
+        for w in tr.steps.windows(2) {
+            let u = w[0].odometry.relative(&w[1].odometry);
+            let ut = w[0].truth.relative(&w[1].truth);
+            let d = u.relative(&ut);
+            let e = nalgebra::Vector3::new(d.x, d.y, d.phi);
+            let q = noise.covariance(&u);
+            let nees = e.dot(&(q.try_inverse().unwrap() * e));
+            let acc = if u.phi.abs() > 0.5 {
+                &mut turns
+            } else {
+                &mut straight
+            };
+            acc.0 += nees;
+            acc.1 += 1;
+        }
+    }
+    let (s, t) = (straight.0 / straight.1 as f64, turns.0 / turns.1 as f64);
+    let all = (straight.0 + turns.0) / (straight.1 + turns.1) as f64;
+    println!(
+        "odometry NEES: straight {s:.2} ({} steps), turns {t:.2} ({}), all {all:.2}",
+        straight.1, turns.1
+    );
+    assert!((2.8..4.2).contains(&s), "straight steps: {s}");
+    assert!((1.8..3.4).contains(&t), "turns: {t}");
+    assert!((2.8..3.9).contains(&all), "all steps: {all}");
+}
