@@ -26,6 +26,17 @@
 //! below, S too large. JCBB accepts only jointly compatible hypotheses, so the NIS is
 //! truncated at the gate (χ²(m) at α = 0.01) and a little below 1 even for a perfect
 //! filter.
+//!
+//! **The runs' spread.** A run's errors are correlated in time (an error committed while a
+//! SLAM map is young stays in it), so the `N·K` step errors are not independent and the
+//! χ² band of the ANEES is narrower than its real sampling uncertainty. The report also
+//! gives the ANEES's 95 % interval from the spread between the runs
+//! (`ExperimentConsistency::anees_run_interval`: the ratio estimator `Σ sᵣ / Σ nᵣ` over the
+//! runs' NEES sums and counts, its standard error ×1.96).
+//!
+//! Both experiments' options can be set ([`StudyOptions`], [`run_with`]; on the command
+//! line `cps montecarlo --set laser.NAME=VALUE --set monocular.NAME=VALUE`); the report
+//! records them.
 
 use std::path::Path;
 
