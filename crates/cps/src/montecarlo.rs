@@ -62,16 +62,6 @@ pub enum MonteCarloError {
         /// The simulator's message.
         message: String,
     },
-    /// An experiment failed on a run's dataset.
-    #[error("run with seed {seed}: {experiment}: {message}")]
-    Experiment {
-        /// The run's seed.
-        seed: u64,
-        /// `laser_ekf` or `monocular_eif`.
-        experiment: String,
-        /// The experiment's message.
-        message: String,
-    },
     /// A run's dataset could not be written to its temporary directory.
     #[error("run with seed {seed}: temporary dataset: {message}")]
     TempDir {
@@ -116,7 +106,7 @@ pub struct StepConsistency {
 pub struct ExperimentConsistency {
     /// `laser_ekf` or `monocular_eif`.
     pub experiment: String,
-    /// Runs evaluated.
+    /// Runs evaluated (the runs that finished).
     pub runs: usize,
     /// Per-step statistics.
     pub steps: Vec<StepConsistency>,
@@ -159,6 +149,19 @@ pub struct ExperimentConsistency {
     pub runs_above_bound: usize,
     /// Runs that diverged: RMS position error above [`DIVERGED_RMS`].
     pub runs_diverged: usize,
+    /// Runs on which the experiment stopped with an error (seed order); they are not in
+    /// the averages above, which then describe only the runs that finished.
+    #[serde(default)]
+    pub failed_runs: Vec<RunFailure>,
+}
+
+/// A run on which an experiment stopped with an error.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunFailure {
+    /// The run's seed.
+    pub seed: u64,
+    /// The experiment's error.
+    pub message: String,
 }
 
 /// The RMS position error (m) above which a run counts as diverged (five times the
@@ -243,27 +246,30 @@ fn monocular_innovations(
         .collect()
 }
 
+/// One experiment's outcome on one run: its steps, or why it failed.
+type Outcome = Result<RunSteps, String>;
+
+/// Runs one seed. A failing experiment is that run's failure (recorded in the report); a
+/// failing simulation or temporary directory is an error of the whole study.
 fn one_run(
     scenario: &cps_sim::Scenario,
     seed: u64,
     laser_only: bool,
     opts: &StudyOptions,
-) -> Result<(RunSteps, Option<RunSteps>), MonteCarloError> {
+) -> Result<(Outcome, Option<Outcome>), MonteCarloError> {
     let sim_err = |e: cps_sim::SimError| MonteCarloError::Simulation {
         seed,
         message: e.to_string(),
     };
-    let exp_err =
-        |experiment: &str, e: crate::experiments::ExperimentError| MonteCarloError::Experiment {
-            seed,
-            experiment: experiment.into(),
-            message: e.to_string(),
-        };
+    let laser = |ds: &cps_dataset::Dataset| -> Outcome {
+        laser_ekf::run(ds, &opts.laser)
+            .map(|l| run_steps(&l.estimates, &laser_innovations(&l)))
+            .map_err(|e| e.to_string())
+    };
     if laser_only {
         let exp = cps_sim::simulate_laser_only(scenario, seed).map_err(sim_err)?;
         let ds = cps_sim::to_dataset(&exp);
-        let l = laser_ekf::run(&ds, &opts.laser).map_err(|e| exp_err("laser_ekf", e))?;
-        return Ok((run_steps(&l.estimates, &laser_innovations(&l)), None));
+        return Ok((laser(&ds), None));
     }
     let exp = cps_sim::simulate(scenario, seed).map_err(sim_err)?;
     let tmp = TempDir::new(seed).map_err(|e| MonteCarloError::TempDir {
@@ -271,13 +277,10 @@ fn one_run(
         message: e.to_string(),
     })?;
     let ds = cps_sim::write_dataset(&exp, tmp.path()).map_err(sim_err)?;
-    let l = laser_ekf::run(&ds, &opts.laser).map_err(|e| exp_err("laser_ekf", e))?;
     let m = monocular_eif::run(&ds, tmp.path(), &opts.monocular)
-        .map_err(|e| exp_err("monocular_eif", e))?;
-    Ok((
-        run_steps(&l.estimates, &laser_innovations(&l)),
-        Some(run_steps(&m.estimates, &monocular_innovations(&m))),
-    ))
+        .map(|m| run_steps(&m.estimates, &monocular_innovations(&m)))
+        .map_err(|e| e.to_string());
+    Ok((laser(&ds), Some(m)))
 }
 
 /// A run's dataset directory, removed when dropped (`tempfile` is only a dev-dependency of
@@ -305,7 +308,20 @@ impl Drop for TempDir {
     }
 }
 
-fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
+fn consistency(experiment: &str, outcomes: &[(u64, &Outcome)]) -> ExperimentConsistency {
+    let runs: Vec<&RunSteps> = outcomes
+        .iter()
+        .filter_map(|(_, o)| o.as_ref().ok())
+        .collect();
+    let failed_runs: Vec<RunFailure> = outcomes
+        .iter()
+        .filter_map(|(seed, o)| {
+            o.as_ref().err().map(|m| RunFailure {
+                seed: *seed,
+                message: m.clone(),
+            })
+        })
+        .collect();
     use std::collections::BTreeMap;
     // step → (Σ nees, n nees, Σ e², Σ σ, Σ eφ², Σ σφ, n, Σ nis, Σ dof, n nis)
     let mut acc: BTreeMap<usize, [f64; 10]> = BTreeMap::new();
@@ -317,7 +333,7 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
     let mut run_nis_per_dof = Vec::with_capacity(runs.len());
     let mut runs_above_bound = 0;
     let mut runs_diverged = 0;
-    for r in runs {
+    for r in &runs {
         let (mut s, mut n, mut sp) = (0.0, 0usize, 0.0);
         let (mut sn, mut sd) = (0.0, 0usize);
         for x in r.iter() {
@@ -426,6 +442,7 @@ fn consistency(experiment: &str, runs: &[&RunSteps]) -> ExperimentConsistency {
         run_nis_per_dof,
         runs_above_bound,
         runs_diverged,
+        failed_runs,
     }
 }
 
@@ -502,12 +519,16 @@ pub fn run_with(
     if runs == 0 {
         return Err(MonteCarloError::NoRuns);
     }
-    let results: Vec<(RunSteps, Option<RunSteps>)> = (0..runs as u64)
+    let results: Vec<(Outcome, Option<Outcome>)> = (0..runs as u64)
         .into_par_iter()
         .map(|i| one_run(scenario, first_seed.wrapping_add(i), laser_only, opts))
         .collect::<Result<_, _>>()?;
-    let laser: Vec<&RunSteps> = results.iter().map(|r| &r.0).collect();
-    let mono: Vec<&RunSteps> = results.iter().filter_map(|r| r.1.as_ref()).collect();
+    let seeds = (0..runs as u64).map(|i| first_seed.wrapping_add(i));
+    let laser: Vec<(u64, &Outcome)> = seeds.clone().zip(results.iter().map(|r| &r.0)).collect();
+    let mono: Vec<(u64, &Outcome)> = seeds
+        .zip(results.iter())
+        .filter_map(|(s, r)| r.1.as_ref().map(|o| (s, o)))
+        .collect();
     Ok(MonteCarloReport {
         scenario: scenario.name.clone(),
         runs,
@@ -671,7 +692,7 @@ pub fn markdown(report: &MonteCarloReport) -> String {
     }
     let _ = writeln!(
         s,
-        "| experiment | ANEES | 95% bounds | verdict | 95% interval from the runs' spread | steps inside band | above | below | median run NEES | runs above their bound | runs diverged (RMS > {:.0} cm) |\n|---|---|---|---|---|---|---|---|---|---|---|",
+        "| experiment | ANEES | 95% bounds | verdict | 95% interval from the runs' spread | steps inside band | above | below | median run NEES | runs above their bound | runs diverged (RMS > {:.0} cm) | runs failed |\n|---|---|---|---|---|---|---|---|---|---|---|---|",
         100.0 * DIVERGED_RMS
     );
     for c in std::iter::once(&report.laser_ekf).chain(report.monocular_eif.as_ref()) {
@@ -679,16 +700,20 @@ pub fn markdown(report: &MonteCarloReport) -> String {
         v.retain(|x| x.is_finite());
         v.sort_by(f64::total_cmp);
         let med = v.get(v.len() / 2).copied().unwrap_or(f64::NAN);
-        let verdict = if c.anees > c.anees_bounds.1 {
+        let verdict = if c.runs == 0 {
+            "no run finished"
+        } else if c.anees > c.anees_bounds.1 {
             "over-confident"
         } else if c.anees < c.anees_bounds.0 {
             "pessimistic"
-        } else {
+        } else if c.failed_runs.is_empty() {
             "consistent"
+        } else {
+            "consistent on the runs that finished"
         };
         let _ = writeln!(
             s,
-            "| {} | {:.3} | [{:.3}, {:.3}] | {} | [{:.2}, {:.2}] | {:.1} % | {:.1} % | {:.1} % | {:.3} | {} | {} |",
+            "| {} | {:.3} | [{:.3}, {:.3}] | {} | [{:.2}, {:.2}] | {:.1} % | {:.1} % | {:.1} % | {:.3} | {} | {} | {} |",
             c.experiment,
             c.anees,
             c.anees_bounds.0,
@@ -701,8 +726,18 @@ pub fn markdown(report: &MonteCarloReport) -> String {
             100.0 * c.steps_below,
             med,
             c.runs_above_bound,
-            c.runs_diverged
+            c.runs_diverged,
+            c.failed_runs.len()
         );
+    }
+    for c in std::iter::once(&report.laser_ekf).chain(report.monocular_eif.as_ref()) {
+        for f in &c.failed_runs {
+            let _ = writeln!(
+                s,
+                "\n{} stopped on the run with seed {}: {}",
+                c.experiment, f.seed, f.message
+            );
+        }
     }
     let _ = writeln!(
         s,
@@ -774,8 +809,16 @@ mod tests {
                 innovation: (k % 2 == 0).then_some(Innovation { nis: 2.0, dof: 2 }),
             })
             .collect();
-        let runs: Vec<&RunSteps> = (0..40).map(|_| &r).collect();
+        let ok: Outcome = Ok(r);
+        let failed: Outcome = Err("step 7: iterated update did not converge".into());
+        let mut runs: Vec<(u64, &Outcome)> = (0..40).map(|i| (i, &ok)).collect();
+        runs.push((40, &failed));
         let c = consistency("x", &runs);
+        // The failed run is listed, not averaged.
+        assert_eq!(c.runs, 40);
+        assert_eq!(c.failed_runs.len(), 1);
+        assert_eq!(c.failed_runs[0].seed, 40);
+        assert!(c.failed_runs[0].message.contains("step 7"));
         assert_eq!(c.steps.len(), 30);
         assert!((c.anees - 3.0).abs() < 1e-12);
         assert!(c.anees_bounds.0 < 3.0 && c.anees_bounds.1 > 3.0);
