@@ -75,6 +75,29 @@ fn monocular_eif_meets_the_accuracy_goals() {
     );
 }
 
+/// An iterated update that cannot converge (one iteration, tolerance 0) does not stop the
+/// run: every fusion falls back to one plain EIF update, is counted, and the plain EIF
+/// still meets the goals.
+#[test]
+fn monocular_eif_goes_on_when_the_iterated_update_does_not_converge() {
+    let (dir, ds) = dataset();
+    let mut opts = MonocularEifOptions::default();
+    opts.iterated.max_iterations = 1;
+    opts.iterated.tolerance = 0.0;
+    let r = monocular_eif::run(ds, dir, &opts).unwrap();
+    let fused = r.steps.iter().filter(|s| s.paired > 0).count();
+    let unconverged: usize = r.steps.iter().map(|s| s.unconverged).sum();
+    assert!(
+        fused > 0 && unconverged >= fused,
+        "{unconverged} of {fused}"
+    );
+    let e = evaluate(&r.estimates).unwrap();
+    assert_goals("monocular EIF, plain updates", &e, 0.05, 0.5);
+    // With the default options no fusion falls back.
+    let d = monocular_eif::run(ds, dir, &MonocularEifOptions::default()).unwrap();
+    assert_eq!(d.steps.iter().map(|s| s.unconverged).sum::<usize>(), 0);
+}
+
 #[test]
 fn laser_ekf_meets_the_accuracy_goals() {
     let (_, ds) = dataset();

@@ -20,7 +20,7 @@ use cps_association::{
     Termination, UniqueCandidate, jcbb, jcbb_relinearized, nearest_neighbour,
 };
 use cps_dataset::{CameraSensor, Dataset};
-use cps_filters::{IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
+use cps_filters::{FilterError, IteratedOptions, MapPairingObs, ObservedEntity, RobotEif};
 use cps_spmodel::{Location, UncertainLocation};
 use cps_vision::camera::Camera;
 use cps_vision::edges::{EdgeDetector, EdgeOptions, edge_ray_in_robot, to_gray};
@@ -67,15 +67,19 @@ pub struct MonocularEifOptions {
     pub fov_margin: f64,
     /// Edge extraction options.
     pub edges: EdgeOptions,
-    /// Iterated EIF options.
+    /// Iterated EIF options. Default: at most 20 iterations, stop when the correction is
+    /// below 1e-5 (m and rad: 10 µm, 0.0006°, two orders below the estimate's σ). A
+    /// fusion that does not converge (a hypothesis with wrong pairings can leave the
+    /// iteration cycling) is done as one plain EIF update instead and counted in
+    /// [`MonocularStep::unconverged`]; the run goes on.
     pub iterated: IteratedOptions,
     /// JCBB search budget and order.
     pub jcbb: JcbbOptions,
     /// Extra JCBB passes re-linearised at the estimate corrected by the previous pass's
     /// hypothesis (`cps_association::jcbb_relinearized`); 0 for plain JCBB.
     pub relinearized_passes: usize,
-    /// Association recovery: when the JCBB (or nearest-neighbour) hypothesis pairs fewer
-    /// than this share of the step's rays (with at least 4 rays), the prediction's
+    /// Association recovery: when the JCBB (or nearest-neighbour) hypothesis pairs at most
+    /// this share of the step's rays (with at least 4 rays), the prediction's
     /// covariance is inflated by `recovery_inflation` and the association retried; the
     /// inflated state is kept only if more rays pair. 0 disables it. A heading error beyond
     /// the gate (seed 54 of the Monte Carlo study: −3.0° at σ 0.9°) leaves the true pairings
@@ -103,7 +107,7 @@ impl Default for MonocularEifOptions {
             edges: EdgeOptions::default(),
             iterated: IteratedOptions {
                 max_iterations: 20,
-                tolerance: 1e-7,
+                tolerance: 1e-5,
             },
             jcbb: JcbbOptions::default(),
             relinearized_passes: 0,
@@ -176,6 +180,12 @@ pub struct MonocularStep {
     /// [`MonocularEifOptions::recovery_fraction`]).
     #[serde(default)]
     pub recoveries: usize,
+    /// Fusions whose iterated update did not converge within
+    /// [`MonocularEifOptions::iterated`] and were done as one plain EIF update at the
+    /// prediction instead (a hypothesis with wrong pairings can leave the iteration
+    /// cycling). 0 at almost every step.
+    #[serde(default)]
+    pub unconverged: usize,
 }
 
 /// The result of the monocular experiment.
@@ -377,6 +387,7 @@ pub fn run_with_progress(
         let mut jcbb_nodes = None;
         let mut jcbb_complete = None;
         let mut recoveries = 0;
+        let mut unconverged = 0;
         if !rays.is_empty() && !features.is_empty() {
             let mut fuse =
                 |eif: &mut RobotEif, pairs: &[(usize, usize)]| -> Result<(), ExperimentError> {
@@ -391,7 +402,17 @@ pub fn run_with_progress(
                         })
                         .collect::<Result<_, ExperimentError>>()?;
                     let inn = joint_innovation(eif, &obs).map_err(|e| err(&e))?;
-                    eif.update(&obs, &opts.iterated).map_err(|e| err(&e))?;
+                    match eif.update(&obs, &opts.iterated) {
+                        Ok(_) => {}
+                        // Not converged: the estimate is unchanged; fuse with one
+                        // linearisation at the prediction instead, and say so.
+                        Err(FilterError::NotConverged { .. }) => {
+                            eif.update(&obs, &IteratedOptions::single())
+                                .map_err(|e| err(&e))?;
+                            unconverged += 1;
+                        }
+                        Err(e) => return Err(err(&e)),
+                    }
                     if let Some(inn) = inn {
                         let acc = innovation.get_or_insert(Innovation { nis: 0.0, dof: 0 });
                         acc.nis += inn.nis;
@@ -478,8 +499,9 @@ pub fn run_with_progress(
                             },
                             |h: &Hypothesis| {
                                 rays.len() >= 4
+                                    && opts.recovery_fraction > 0.0
                                     && (h.pairs().len() as f64)
-                                        < opts.recovery_fraction * rays.len() as f64
+                                        <= opts.recovery_fraction * rays.len() as f64
                             },
                             |h: &Hypothesis| h.pairs().len(),
                             |e: &mut RobotEif, dq| {
@@ -544,6 +566,7 @@ pub fn run_with_progress(
             jcbb_nodes,
             jcbb_complete,
             recoveries,
+            unconverged,
         });
         progress(k);
     }
