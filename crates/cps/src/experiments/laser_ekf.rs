@@ -54,8 +54,8 @@ pub struct LaserEkfOptions {
     /// A floor (m) on the standard deviation of a local segment's lateral position `dy`, for
     /// errors that the per-scan fit does not see (the same surface irregularity, door
     /// recess or mixed pixel biases every scan alike), and for the EKF-SLAM linearisation
-    /// inconsistency: without floors the innovations are consistent (NIS per dof 1.008 over
-    /// 100 runs) while the state is not (ANEES 5.2, growing from the first steps: a heading
+    /// inconsistency: without floors the innovations are consistent (NIS per dof 0.998 over
+    /// 100 runs) while the state is not (ANEES 5.08, growing from the first steps: a heading
     /// error committed while the map is young stays in it). Default 1.7 mm (with 0.85 mrad
     /// for the angle): the values that bring the simulated lab's ANEES over 300 Monte Carlo
     /// runs to 2.98 against [2.97, 3.03] (1.5 mm / 0.8 mrad gives 3.14, 1.1 mm / 0.55 mrad
