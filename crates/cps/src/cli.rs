@@ -249,18 +249,25 @@ pub fn cache_dir() -> PathBuf {
 }
 
 /// The default CPS-like dataset (the built-in lab scenario, seed 1), generated into the
-/// cache on first use, and again when the cached one was written by a simulator whose
-/// odometry error model differs from the current one.
+/// cache on first use, and again when the cached one was written by another simulator: its
+/// manifest's source, odometry model, laser and ground truth differ from those the current
+/// simulator writes (found from a laser-only simulation, a few milliseconds; the images'
+/// part of the manifest needs the rendering and is not compared).
 ///
 /// # Errors
 /// Simulation or dataset errors.
 pub fn default_dataset() -> Result<PathBuf, CliError> {
     let dir = cache_dir().join("cps-lab-seed1");
     let scenario = cps_sim::Scenario::cps_lab()?;
-    let odometry =
-        cps_sim::output::odometry_noise(&scenario.odometry, scenario.trajectory.step_length);
+    let now = cps_sim::to_dataset(&cps_sim::simulate_laser_only(&scenario, 1)?).manifest;
+    let current = |m: &cps_dataset::Manifest| {
+        m.source == now.source
+            && m.odometry == now.odometry
+            && m.laser == now.laser
+            && m.ground_truth == now.ground_truth
+    };
     if dir.join(cps_dataset::MANIFEST_FILE).is_file()
-        && Dataset::load(&dir).is_ok_and(|d| d.manifest.odometry.as_ref() == Some(&odometry))
+        && Dataset::load(&dir).is_ok_and(|d| current(&d.manifest))
     {
         return Ok(dir);
     }

@@ -26,6 +26,28 @@ pub struct StepEstimate {
     pub odometry: Location,
 }
 
+impl StepEstimate {
+    /// The estimate of dataset step `k`: the robot location `x` with its covariance
+    /// `robot_cov` in the robot frame (as the filters keep it), turned into the world frame
+    /// ([`robot_covariance_world`]), with the step's time, truth and odometry.
+    pub fn of_step(
+        ds: &cps_dataset::Dataset,
+        k: usize,
+        x: Location,
+        robot_cov: &Matrix3<f64>,
+    ) -> Self {
+        let s = &ds.trajectory[k];
+        StepEstimate {
+            step: k,
+            time: s.time,
+            estimate: x,
+            cov: robot_covariance_world(&x, robot_cov),
+            truth: s.truth,
+            odometry: s.odometry,
+        }
+    }
+}
+
 /// The normalised innovation squared (NIS) of one step's update: `ν̂ᵀ S⁻¹ ν̂` of the stacked
 /// innovation of all the pairings fused at the step, χ²(`dof`) if the filter is consistent and
 /// the pairings right (Bar-Shalom, Li, Kirubarajan 2001, §5.4.2).

@@ -551,67 +551,48 @@ fn figure(report: &MonteCarloReport) -> PanelsFigure {
                 .map(|s| (s.step as f64, f(s)))
                 .collect()
         };
-        panels.push(Panel {
-            y_label: format!("{}: ANEES", c.experiment),
-            series: vec![
-                Series {
-                    label: format!("average NEES over {} runs", c.runs),
-                    points: pts(&|s| s.anees),
-                    color,
-                    thin: false,
-                },
-                Series {
-                    label: "95% chi2 bounds".into(),
-                    points: pts(&|s| s.bounds.1),
-                    color: Rgb(120, 120, 120),
-                    thin: true,
-                },
-                Series {
-                    label: String::new(),
-                    points: pts(&|s| s.bounds.0),
-                    color: Rgb(120, 120, 120),
-                    thin: true,
-                },
-            ],
-        });
-        panels.push(Panel {
-            y_label: format!("{}: NIS per dof", c.experiment),
-            series: vec![
-                Series {
-                    label: "sum of NIS / sum of dof over the runs that updated".into(),
-                    points: pts(&|s| s.nis_per_dof),
-                    color,
-                    thin: false,
-                },
-                Series {
-                    label: "95% chi2 bounds".into(),
-                    points: pts(&|s| s.nis_bounds.1),
-                    color: Rgb(120, 120, 120),
-                    thin: true,
-                },
-                Series {
-                    label: String::new(),
-                    points: pts(&|s| s.nis_bounds.0),
-                    color: Rgb(120, 120, 120),
-                    thin: true,
-                },
-            ],
-        });
+        let grey = Rgb(120, 120, 120);
+        let line = |label: &str, points, color, thin| Series {
+            label: label.into(),
+            points,
+            color,
+            thin,
+        };
+        // A value with its 95 % band (upper bound labelled, lower unlabelled).
+        let banded =
+            |y_label: String, label: &str, value: Vec<(f64, f64)>, band: [Vec<(f64, f64)>; 2]| {
+                let [lo, hi] = band;
+                Panel {
+                    y_label,
+                    series: vec![
+                        line(label, value, color, false),
+                        line("95% chi2 bounds", hi, grey, true),
+                        line("", lo, grey, true),
+                    ],
+                }
+            };
+        panels.push(banded(
+            format!("{}: ANEES", c.experiment),
+            &format!("average NEES over {} runs", c.runs),
+            pts(&|s| s.anees),
+            [pts(&|s| s.bounds.0), pts(&|s| s.bounds.1)],
+        ));
+        panels.push(banded(
+            format!("{}: NIS per dof", c.experiment),
+            "sum of NIS / sum of dof over the runs that updated",
+            pts(&|s| s.nis_per_dof),
+            [pts(&|s| s.nis_bounds.0), pts(&|s| s.nis_bounds.1)],
+        ));
         panels.push(Panel {
             y_label: format!("{}: position (m)", c.experiment),
             series: vec![
-                Series {
-                    label: "RMS error".into(),
-                    points: pts(&|s| s.rms_position),
-                    color,
-                    thin: false,
-                },
-                Series {
-                    label: "mean reported sigma".into(),
-                    points: pts(&|s| s.mean_sigma_position),
-                    color: Rgb(120, 120, 120),
-                    thin: true,
-                },
+                line("RMS error", pts(&|s| s.rms_position), color, false),
+                line(
+                    "mean reported sigma",
+                    pts(&|s| s.mean_sigma_position),
+                    grey,
+                    true,
+                ),
             ],
         });
     };

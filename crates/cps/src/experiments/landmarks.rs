@@ -42,7 +42,7 @@ use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
 use super::{ExperimentError, step_err, to_dyn};
-use crate::eval::{StepEstimate, robot_covariance_world};
+use crate::eval::StepEstimate;
 
 /// What a sighting contributes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -730,16 +730,7 @@ fn burst_continues(ds: &Dataset, k: usize, pending: &[&RangeBearing], window: f6
 
 /// Records the estimate of a step whose sightings wait for the rest of their burst.
 fn continue_step(estimates: &mut Vec<StepEstimate>, ds: &Dataset, k: usize, eif: &RobotEif) {
-    let s = &ds.trajectory[k];
-    let x = eif.robot();
-    estimates.push(StepEstimate {
-        step: k,
-        time: s.time,
-        estimate: x,
-        cov: robot_covariance_world(&x, &eif.cov()),
-        truth: s.truth,
-        odometry: s.odometry,
-    });
+    estimates.push(StepEstimate::of_step(ds, k, eif.robot(), &eif.cov()));
 }
 
 /// Runs the localization against the dataset's landmark map (`map.vertical_edges`).
@@ -817,16 +808,7 @@ pub fn run_localization(
             total_w += st.wrong;
             steps.push(st);
         }
-        let s = &ds.trajectory[k];
-        let x = eif.robot();
-        estimates.push(StepEstimate {
-            step: k,
-            time: s.time,
-            estimate: x,
-            cov: robot_covariance_world(&x, &eif.cov()),
-            truth: s.truth,
-            odometry: s.odometry,
-        });
+        estimates.push(StepEstimate::of_step(ds, k, eif.robot(), &eif.cov()));
     }
     Ok(LandmarkResult {
         estimates,
@@ -1315,16 +1297,12 @@ pub fn run_mapping(ds: &Dataset, opts: &LandmarkOptions) -> Result<MappingResult
             total_s += st.sightings;
             steps.push(st);
         }
-        let s = &ds.trajectory[k];
-        let x = slam.robot();
-        estimates.push(StepEstimate {
-            step: k,
-            time: s.time,
-            estimate: x,
-            cov: robot_covariance_world(&x, &slam.robot_cov()),
-            truth: s.truth,
-            odometry: s.odometry,
-        });
+        estimates.push(StepEstimate::of_step(
+            ds,
+            k,
+            slam.robot(),
+            &slam.robot_cov(),
+        ));
     }
     // Score: each feature's majority landmark; wrong pairings against it.
     let majority: Vec<(u32, usize)> = votes

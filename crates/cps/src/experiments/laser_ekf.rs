@@ -377,6 +377,11 @@ pub fn scan_of(ds: &Dataset, k: usize) -> Result<Option<Scan>, ExperimentError> 
     Ok(Some(rec.to_scan(sensor)))
 }
 
+/// `diag(σxy², σxy², σφ²)`: an isotropic position and a heading variance.
+fn diag_xy_phi(sxy: f64, sphi: f64) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(sxy * sxy, sxy * sxy, sphi * sphi))
+}
+
 /// The segment with the covariance floors of the options added.
 fn with_floor(s: &Segment, opts: &LaserEkfOptions) -> Segment {
     let mut s = s.clone();
@@ -529,14 +534,13 @@ fn robust_increment(
         let f = opts.lag_fraction;
         let st = f * u.x.hypot(u.y);
         let sr = f * u.phi.abs();
-        q + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr))
+        q + diag_xy_phi(st, sr)
     };
     if jump || (zero && moving) {
         let qp = odometry_noise(ds).covariance(previous);
         let st = opts.replaced_sigma_translation;
         let sr = opts.replaced_sigma_rotation;
-        let q =
-            lag(previous, qp) + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
+        let q = lag(previous, qp) + diag_xy_phi(st, sr);
         (*previous, q, Increment::Replaced)
     } else {
         (u, lag(&u, q), Increment::Odometry)
@@ -688,7 +692,7 @@ pub fn run_with_progress(
                         (m.cov + ad * c_kp * ad.transpose()) * 0.5
                     };
                     u = inc;
-                    q = c_inc + Matrix3::from_diagonal(&Vector3::new(st * st, st * st, sr * sr));
+                    q = c_inc + diag_xy_phi(st, sr);
                     matched = Some((m.x_ab, m.cov));
                 }
             }
@@ -871,16 +875,7 @@ pub fn run_with_progress(
             }
             record.map_features = map.len();
         }
-        let st = &ds.trajectory[k];
-        let x = map.robot();
-        estimates.push(StepEstimate {
-            step: k,
-            time: st.time,
-            estimate: x,
-            cov: robot_covariance_world(&x, &map.robot_cov()),
-            truth: st.truth,
-            odometry: st.odometry,
-        });
+        estimates.push(StepEstimate::of_step(ds, k, map.robot(), &map.robot_cov()));
         steps.push(record);
         progress(k, &map);
     }

@@ -154,22 +154,26 @@ pub(crate) fn recover_association<S: Clone, H, E>(
     if policy.inflation.is_nan() || policy.inflation <= 1.0 || !needs(hyp) {
         return Ok(0);
     }
-    let predicted = state.clone();
+    // `state` stays the prediction until the end; the best retry's state is kept aside.
+    let mut best: Option<S> = None;
     let mut kept = 0;
     let mut factor = 1.0;
     for _ in 0..policy.attempts {
         factor *= policy.inflation;
-        let mut trial = predicted.clone();
+        let mut trial = state.clone();
         inflate(&mut trial, policy.q * (factor - 1.0))?;
         let retry = associate(&trial)?;
         if paired(&retry) > paired(hyp) {
-            *state = trial;
+            best = Some(trial);
             *hyp = retry;
             kept += 1;
             if !needs(hyp) {
                 break;
             }
         }
+    }
+    if let Some(b) = best {
+        *state = b;
     }
     Ok(kept)
 }

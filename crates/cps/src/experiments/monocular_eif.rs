@@ -538,16 +538,8 @@ pub fn run_with_progress(
             .iter()
             .filter(|r| r.residual_at_truth.is_some_and(|v| v > 3.0))
             .count();
-        let st = &ds.trajectory[k];
         let x = eif.robot();
-        estimates.push(StepEstimate {
-            step: k,
-            time: st.time,
-            estimate: x,
-            cov: robot_covariance_world(&x, &eif.cov()),
-            truth: st.truth,
-            odometry: st.odometry,
-        });
+        estimates.push(StepEstimate::of_step(ds, k, x, &eif.cov()));
         steps.push(MonocularStep {
             step: k,
             edges: n_edges,
