@@ -10,8 +10,12 @@
 //!    on the ray, in front of the camera), Mahalanobis distance against `χ²₁`;
 //! 4. the paper's strategy: the rays with exactly one compatible map point are fused with the
 //!    iterated EIF; compatibility is recomputed with the improved estimate and the process
-//!    repeats until no ray has a unique candidate (nearest neighbour or JCBB can be chosen
-//!    instead, in one shot).
+//!    repeats until no ray has a unique candidate (nearest neighbour or JCBB, the default,
+//!    can be chosen instead, in one shot). When a hypothesis pairs at most half of the rays,
+//!    the association is retried with a widened prediction
+//!    (`experiments::recover_association`, [`MonocularEifOptions::recovery_fraction`]); an
+//!    iterated update that does not converge is replaced by one plain EIF update
+//!    ([`MonocularStep::unconverged`]).
 
 use std::path::Path;
 
