@@ -45,6 +45,8 @@ fn robot_and_feature_nees_inside_chi2_bounds() {
         "final NEES {}",
         per_step[steps - 1]
     );
+    // A loose check only (a 50-run band for a mean of 50 × 50 values): the precise one
+    // is `mean_nees_is_the_measured_value`.
     assert!((lo..=hi).contains(&overall), "mean NEES {overall}");
     assert!(
         inside * 10 >= steps * 8,
@@ -80,4 +82,35 @@ fn robot_and_feature_nees_inside_chi2_bounds() {
         );
         assert!((lo2..=hi2).contains(&m), "{name} NEES {m}");
     }
+}
+
+/// Runs whose time-averaged robot NEES are pooled by [`mean_nees_is_the_measured_value`].
+const RUNS_MEAN: usize = 200;
+
+/// The mean over steps pools runs × steps values that are correlated in time within a run,
+/// so a χ² band sized for that many samples would be far too narrow, and the band of the
+/// test above (sized for 50 runs) is too wide to notice a covariance 1.2× off. The per-run
+/// time averages are independent: over 200 runs their mean has a standard error of ≈ 0.1.
+/// Measured (seeds 0–199, 2026-12-20): 2.985 with a standard error of 0.087 (the first 50
+/// runs alone give 3.33); the bounds [2.7, 3.3] (3 ± 3.5 standard errors) hold it and
+/// reject the same runs with a covariance scaled by 1.2 (2.49) or by 1/1.2 (3.58).
+#[test]
+fn mean_nees_is_the_measured_value() {
+    let cfg = SimConfig::default();
+    let steps = cfg.steps as f64;
+    let run_means: Vec<f64> = (0..RUNS_MEAN as u64)
+        .map(|s| run(&cfg, s).robot_nees.iter().sum::<f64>() / steps)
+        .collect();
+    let m = run_means.iter().sum::<f64>() / RUNS_MEAN as f64;
+    let var = run_means.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (RUNS_MEAN - 1) as f64;
+    let se = (var / RUNS_MEAN as f64).sqrt();
+    eprintln!("robot NEES over {RUNS_MEAN} runs: mean {m:.3}, standard error {se:.3}");
+    let bounds = 2.7..=3.3;
+    assert!(
+        bounds.contains(&m),
+        "mean NEES {m} (standard error {se:.3})"
+    );
+    // The test can fail: a covariance 1.2× too large (NEES / 1.2) or too small (× 1.2).
+    assert!(!bounds.contains(&(m / 1.2)) && !bounds.contains(&(m * 1.2)));
+    assert!(se < 0.12, "standard error {se}");
 }
