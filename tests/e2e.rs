@@ -22,7 +22,23 @@ fn dataset() -> &'static (PathBuf, Dataset) {
     })
 }
 
-fn assert_goals(name: &str, e: &TrajectoryEvaluation, rms_pos: f64, rms_hdg_deg: f64) {
+/// Bounds of one run, about twice the values measured on the default dataset (seed 1,
+/// 2026-12-20; README "Results"): a regression that doubles an error fails.
+struct Bounds {
+    /// RMS position (m).
+    rms_pos: f64,
+    /// RMS heading (degrees).
+    rms_hdg_deg: f64,
+    /// Final position error (m).
+    final_pos: f64,
+    /// Lowest mean NEES accepted: half the measured value. The upper bound is the 95 %
+    /// χ² band's (over-confidence fails); a single run's steps are correlated in time, so
+    /// its lower band bound is informative only over many runs (tests/montecarlo.rs).
+    min_nees: f64,
+}
+
+fn assert_goals(name: &str, e: &TrajectoryEvaluation, b: &Bounds) {
+    let (rms_pos, rms_hdg_deg) = (b.rms_pos, b.rms_hdg_deg);
     println!(
         "{name}: RMS {:.4} m {:.3}°, final {:.4} m, inside 2σ {:?}, NEES {:.2}; odometry RMS {:.3} m",
         e.estimate.rms_position,
@@ -49,6 +65,18 @@ fn assert_goals(name: &str, e: &TrajectoryEvaluation, rms_pos: f64, rms_hdg_deg:
             100.0 * e.inside_2sigma[k]
         );
     }
+    assert!(
+        e.estimate.final_position <= b.final_pos,
+        "{name}: final position error {}",
+        e.estimate.final_position
+    );
+    let (_, hi) = cps::eval::chi2_mean_bounds(3, e.steps_evaluated, 0.95);
+    assert!(
+        e.mean_nees <= hi && e.mean_nees >= b.min_nees,
+        "{name}: mean NEES {} outside [{}, {hi}]",
+        e.mean_nees,
+        b.min_nees
+    );
     // Odometry alone is far worse: that is the point of the paper's Fig. 3.
     assert!(
         e.odometry.rms_position > 10.0 * e.estimate.rms_position,
@@ -60,12 +88,28 @@ fn assert_goals(name: &str, e: &TrajectoryEvaluation, rms_pos: f64, rms_hdg_deg:
     );
 }
 
+/// Measured: RMS 0.0033 m / 0.054°, final 0.0039 m, mean NEES 2.39.
+const MONOCULAR: Bounds = Bounds {
+    rms_pos: 0.007,
+    rms_hdg_deg: 0.11,
+    final_pos: 0.008,
+    min_nees: 1.2,
+};
+
+/// Measured: RMS 0.0064 m / 0.083°, final 0.0014 m, mean NEES 1.83.
+const LASER: Bounds = Bounds {
+    rms_pos: 0.013,
+    rms_hdg_deg: 0.17,
+    final_pos: 0.003,
+    min_nees: 0.9,
+};
+
 #[test]
 fn monocular_eif_meets_the_accuracy_goals() {
     let (dir, ds) = dataset();
     let r = monocular_eif::run(ds, dir, &MonocularEifOptions::default()).unwrap();
     let e = evaluate(&r.estimates).unwrap();
-    assert_goals("monocular EIF", &e, 0.05, 0.5);
+    assert_goals("monocular EIF", &e, &MONOCULAR);
     let paired: usize = r.steps.iter().map(|s| s.paired).sum();
     let suspect: usize = r.steps.iter().map(|s| s.suspect).sum();
     assert!(paired >= 3 * ds.steps(), "few pairings: {paired}");
@@ -92,7 +136,8 @@ fn monocular_eif_goes_on_when_the_iterated_update_does_not_converge() {
         "{unconverged} of {fused}"
     );
     let e = evaluate(&r.estimates).unwrap();
-    assert_goals("monocular EIF, plain updates", &e, 0.05, 0.5);
+    // Measured: RMS 0.0033 m / 0.054°, mean NEES 2.41: the same bounds.
+    assert_goals("monocular EIF, plain updates", &e, &MONOCULAR);
     // With the default options no fusion falls back.
     let d = monocular_eif::run(ds, dir, &MonocularEifOptions::default()).unwrap();
     assert_eq!(d.steps.iter().map(|s| s.unconverged).sum::<usize>(), 0);
@@ -103,14 +148,17 @@ fn laser_ekf_meets_the_accuracy_goals() {
     let (_, ds) = dataset();
     let r = laser_ekf::run(ds, &LaserEkfOptions::default()).unwrap();
     let e = evaluate(&r.estimates).unwrap();
-    assert_goals("laser EKF", &e, 0.05, 0.5);
-    assert!(
-        e.estimate.final_position <= 0.05,
-        "final error {}",
-        e.estimate.final_position
-    );
+    assert_goals("laser EKF", &e, &LASER);
     let errs = map_errors(&r.map, &ds.map.walls);
-    assert!(errs.len() >= 10, "map too small: {}", errs.len());
+    // Measured: 48 segments, endpoint distance RMS 5.8 mm, max 13.1 mm, max angle 0.61°.
+    assert!(errs.len() >= 40, "map too small: {}", errs.len());
+    let rms =
+        (errs.iter().map(|m| m.distance * m.distance).sum::<f64>() / errs.len() as f64).sqrt();
+    eprintln!(
+        "laser map: {} segments, RMS of the largest endpoint distances {rms:.4} m",
+        errs.len()
+    );
+    assert!(rms <= 0.012, "map endpoint RMS {rms} m");
     for m in &errs {
         assert!(m.wall.is_some(), "map segment {} matches no wall", m.index);
         assert!(

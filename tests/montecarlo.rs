@@ -1,5 +1,5 @@
 //! The Monte Carlo consistency study on a few runs: the NEES and NIS statistics exist, are
-//! pooled as documented and lie inside loose bounds (the full study is
+//! pooled as documented and lie near the measured values (the full study is
 //! `cps montecarlo --runs 100`, docs/montecarlo.md).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -15,9 +15,9 @@ fn check_nis(c: &ExperimentConsistency, runs: usize) {
         c.experiment,
         c.anis_bounds
     );
-    // Loose: over-confidence or a broken S would give tens or thousands.
+    // Measured 0.69 (laser, 4 runs) and 0.74 (monocular, 1 run), 2026-12-20.
     assert!(
-        c.anis > 0.1 && c.anis < 3.0,
+        c.anis > 0.5 && c.anis < 1.05,
         "{}: ANIS per dof {}",
         c.experiment,
         c.anis
@@ -45,7 +45,18 @@ fn laser_only_study_reports_nis() {
     let r = montecarlo::run(&sc, 4, 1, true).unwrap();
     assert!(r.monocular_eif.is_none());
     check_nis(&r.laser_ekf, 4);
-    assert!(r.laser_ekf.anees.is_finite());
+    eprintln!(
+        "laser ANEES {} ANIS {}",
+        r.laser_ekf.anees, r.laser_ekf.anis
+    );
+    // Measured 1.36 over these 4 runs (the 300-run study gives 2.98: a few runs of
+    // time-correlated errors sit far from 3, docs/montecarlo.md).
+    assert!(
+        r.laser_ekf.anees > 0.9 && r.laser_ekf.anees < 2.0,
+        "laser ANEES {}",
+        r.laser_ekf.anees
+    );
+    assert_eq!(r.laser_ekf.runs_diverged, 0);
     let md = montecarlo::markdown(&r);
     assert!(md.contains("ANIS per dof"), "{md}");
 }
@@ -57,7 +68,13 @@ fn monocular_run_is_consistent_and_reports_nis() {
     let m = r.monocular_eif.as_ref().unwrap();
     check_nis(m, 1);
     assert_eq!(m.runs_diverged, 0);
-    assert!(m.anees < 6.0, "monocular ANEES {}", m.anees);
+    eprintln!("monocular ANEES {} ANIS {}", m.anees, m.anis);
+    // Measured 3.61 on this run.
+    assert!(
+        m.anees > 2.4 && m.anees < 5.0,
+        "monocular ANEES {}",
+        m.anees
+    );
     let dir = std::env::temp_dir().join(format!("cps-mc-test-{}", std::process::id()));
     montecarlo::write(&dir, &r).unwrap();
     let json: serde_json::Value =
@@ -65,4 +82,32 @@ fn monocular_run_is_consistent_and_reports_nis() {
     assert!(json["monocular_eif"]["anis"].is_number());
     assert!(json["monocular_eif"]["steps"][5]["nis_bounds"].is_array());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The 100-run study of docs/montecarlo.md and the README (seeds 1–100, both experiments),
+/// asserted against its documented run-spread intervals: monocular ANEES 2.980 in
+/// [2.86, 3.10], laser 2.775 in [2.42, 3.13], no run diverged or failed. Minutes in
+/// release: `scripts/ignored-tests.sh` runs it with the other whole-data tests.
+#[test]
+#[ignore = "the 100-run study, minutes in release"]
+fn study_of_100_runs_matches_the_docs() {
+    let sc = cps_sim::Scenario::cps_lab().unwrap();
+    let r = montecarlo::run(&sc, 100, 1, false).unwrap();
+    let m = r.monocular_eif.as_ref().unwrap();
+    let l = &r.laser_ekf;
+    eprintln!(
+        "monocular ANEES {} ANIS {}; laser ANEES {} ANIS {}",
+        m.anees, m.anis, l.anees, l.anis
+    );
+    assert_eq!((m.runs, l.runs), (100, 100));
+    assert!(
+        (2.86..=3.10).contains(&m.anees),
+        "monocular ANEES {}",
+        m.anees
+    );
+    assert!((2.42..=3.13).contains(&l.anees), "laser ANEES {}", l.anees);
+    assert_eq!(m.runs_diverged + l.runs_diverged, 0);
+    // Documented ANIS per dof: 0.72 (monocular), 0.73 (laser).
+    assert!((0.6..=0.85).contains(&m.anis), "monocular ANIS {}", m.anis);
+    assert!((0.6..=0.85).contains(&l.anis), "laser ANIS {}", l.anis);
 }

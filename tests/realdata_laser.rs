@@ -95,10 +95,8 @@ fn report_files_are_written() {
 #[test]
 #[ignore = "needs the whole MIT CSAIL log (CPS_MIT_CSAIL_DIR); run in release"]
 fn full_log() {
-    let Ok(dir) = std::env::var("CPS_MIT_CSAIL_DIR") else {
-        eprintln!("CPS_MIT_CSAIL_DIR not set: skipped");
-        return;
-    };
+    let dir = std::env::var("CPS_MIT_CSAIL_DIR")
+        .expect("set CPS_MIT_CSAIL_DIR to the MIT CSAIL log's folder (scripts/ignored-tests.sh)");
     let dir = Path::new(&dir);
     let (ds, _) = import_carmen(
         &dir.join("mit-csail.clf"),
@@ -113,4 +111,37 @@ fn full_log() {
     let s = laser_realdata_report(&ds, &r, seconds, Path::new(&out)).unwrap();
     println!("{}", cps::realdata::markdown(&s));
     println!("{}", serde_json::to_string_pretty(&s).unwrap());
+    // The figures of docs/realdata.md, at twice their value: a regression that doubles an
+    // error fails.
+    assert_eq!(s.steps, 1988);
+    assert_eq!(s.relative.pairs, 405);
+    let deg = |r: f64| r.to_degrees();
+    // Documented: all pairs 0.0333 m / 0.564°; without the bad pairs 0.0300 m / 0.404°.
+    assert!(
+        s.relative.mean_translation <= 2.0 * 0.0333,
+        "{:?}",
+        s.relative
+    );
+    assert!(
+        deg(s.relative.mean_rotation) <= 2.0 * 0.564,
+        "{:?}",
+        s.relative
+    );
+    assert!(
+        s.relative_clean.mean_translation <= 2.0 * 0.0300,
+        "{:?}",
+        s.relative_clean
+    );
+    assert!(
+        deg(s.relative_clean.mean_rotation) <= 2.0 * 0.404,
+        "{:?}",
+        s.relative_clean
+    );
+    // Raw odometry is what it is (0.0738 m / 5.095°): the scoring itself must not change.
+    assert!((s.odometry_relative.mean_translation - 0.0738).abs() < 5e-4);
+    assert!((deg(s.odometry_relative.mean_rotation) - 5.095).abs() < 5e-3);
+    // ATE after rigid alignment: documented 1.20 m / 9.5°.
+    let ate = s.ate.as_ref().expect("ATE");
+    assert!(ate.rms_position <= 2.0 * 1.20, "{ate:?}");
+    assert!(deg(ate.rms_heading) <= 2.0 * 9.5, "{ate:?}");
 }

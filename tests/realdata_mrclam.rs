@@ -273,6 +273,48 @@ fn env_options(ds: &Dataset, mut o: LandmarkOptions) -> LandmarkOptions {
     o
 }
 
+/// The figures of docs/realdata-mrclam.md (whole log of robot 3, dataset 6), asserted at
+/// twice their value (position and heading RMS, mean NEES) so that running the ignored
+/// test checks the docs. Nearest neighbour is documented as diverging: not asserted.
+fn check_documented(
+    mode: LandmarkMode,
+    association: LandmarkAssociation,
+    r: &cps::experiments::landmarks::LandmarkResult,
+    ev: &cps::eval::TrajectoryEvaluation,
+) {
+    if std::env::var("CPS_MRCLAM_SB").is_ok() || std::env::var("CPS_MRCLAM_FIT").is_ok() {
+        return; // a variant, not the documented run
+    }
+    // (position RMS m, heading RMS °, mean NEES)
+    let doc = match (mode, association) {
+        (LandmarkMode::BearingOnly, LandmarkAssociation::Known) => (0.119, 4.09, 3.02),
+        (LandmarkMode::BearingOnly, LandmarkAssociation::Jcbb) => (0.164, 7.62, 2.10),
+        (LandmarkMode::BearingOnly, LandmarkAssociation::UniqueCandidate) => (0.160, 7.60, 2.11),
+        (LandmarkMode::RangeBearing, LandmarkAssociation::Known) => (0.154, 4.11, 5.38),
+        (LandmarkMode::RangeBearing, LandmarkAssociation::Jcbb) => (0.148, 6.33, 2.95),
+        (LandmarkMode::RangeBearing, LandmarkAssociation::UniqueCandidate) => (0.148, 6.36, 3.10),
+        _ => return,
+    };
+    let name = format!("{mode:?} {association}");
+    assert!(
+        ev.estimate.rms_position <= 2.0 * doc.0,
+        "{name}: {}",
+        ev.estimate.rms_position
+    );
+    assert!(
+        ev.estimate.rms_heading.to_degrees() <= 2.0 * doc.1,
+        "{name}: {}°",
+        ev.estimate.rms_heading.to_degrees()
+    );
+    assert!(
+        ev.mean_nees <= 2.0 * doc.2 && ev.mean_nees >= 0.5 * doc.2,
+        "{name}: NEES {}",
+        ev.mean_nees
+    );
+    // Documented: at most 2 wrong pairings of 2,277.
+    assert!(r.wrong_share() < 0.01, "{name}: {} wrong", r.wrong);
+}
+
 /// The whole robot-3 log of dataset 6 (886 s): run with
 /// `CPS_MRCLAM_DIR=<dir with MRCLAM_Dataset6 files> cargo test -p cps --test integration
 /// realdata_mrclam::full_log -- --ignored --nocapture`; prints the figures of
@@ -280,10 +322,8 @@ fn env_options(ds: &Dataset, mut o: LandmarkOptions) -> LandmarkOptions {
 #[test]
 #[ignore]
 fn full_log() {
-    let Ok(dir) = std::env::var("CPS_MRCLAM_DIR") else {
-        eprintln!("CPS_MRCLAM_DIR not set");
-        return;
-    };
+    let dir = std::env::var("CPS_MRCLAM_DIR")
+        .expect("set CPS_MRCLAM_DIR to MRCLAM dataset 6's folder (scripts/ignored-tests.sh)");
     let ds = import_mrclam(std::path::Path::new(&dir), &MrclamOptions::default())
         .unwrap()
         .0;
@@ -329,6 +369,7 @@ fn full_log() {
                     );
                 }
             }
+            check_documented(mode, association, &r, &ev);
             show(
                 &format!(
                     "{mode:?} {association}: paired {}/{} wrong {} ({:.1} %), {:.2} s",
@@ -358,6 +399,23 @@ fn full_log() {
         )
         .unwrap();
         let ev = evaluate(&m.estimates).unwrap();
+        if std::env::var("CPS_MRCLAM_SB").is_err() && std::env::var("CPS_MRCLAM_FIT").is_err() {
+            // docs/realdata-mrclam.md: map RMS 0.132 m (JCBB), 0.150 m (barcodes); at 2×.
+            let doc = if association == LandmarkAssociation::Jcbb {
+                0.132
+            } else {
+                0.150
+            };
+            assert!(
+                m.rms_error <= 2.0 * doc,
+                "mapping {association}: {}",
+                m.rms_error
+            );
+            assert!(m.landmarks_mapped >= 14, "{}", m.landmarks_mapped);
+            if association == LandmarkAssociation::Jcbb {
+                assert_eq!(m.duplicates, 0);
+            }
+        }
         show(
             &format!(
                 "mapping {association}: map rms {:.3} m (unaligned {:.3}), {} landmarks, {} duplicates, wrong {}/{}",

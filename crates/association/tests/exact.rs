@@ -113,7 +113,10 @@ fn joint_distance_by_hand() {
     let h = Hypothesis::from_pairs(&compat, &p, &gate, &[(0, 0), (1, 1)]).unwrap();
     assert_eq!(h.pairing, vec![Some(0), Some(1)]);
     assert!((h.joint_d2 - want).abs() < 1e-10);
-    assert_eq!(h.jointly_compatible, want <= chi2_quantile(2, 0.01).unwrap());
+    assert_eq!(
+        h.jointly_compatible,
+        want <= chi2_quantile(2, 0.01).unwrap()
+    );
 }
 
 /// σ(S) = √(P + r) = 0.01·√2; the α = 0.05 gate accepts |f| ≤ 0.0277.
@@ -243,7 +246,11 @@ fn conditional_rounds_drop_candidates_that_contradict_earlier_pairings() {
 
 /// Exhaustive search with JCBB's definition (every prefix in observation order jointly
 /// compatible; most pairings, then smallest D²), counting the tree it explores.
-fn exhaustive(compat: &CompatibilityMatrix, p: &DMatrix<f64>, gate: &ChiSquareGate) -> (usize, f64) {
+fn exhaustive(
+    compat: &CompatibilityMatrix,
+    p: &DMatrix<f64>,
+    gate: &ChiSquareGate,
+) -> (usize, f64) {
     fn rec(
         i: usize,
         compat: &CompatibilityMatrix,
@@ -307,7 +314,12 @@ fn jcbb_on_large_trees_equals_the_exhaustive_search() {
         let jc = jcbb(&compat, &sc.p, &gate, &opts).unwrap();
         assert!(jc.is_complete(), "stopped after {} nodes", jc.nodes);
         let (n, d2) = exhaustive(&compat, &sc.p, &gate);
-        assert_eq!(jc.hypothesis.num_paired(), n, "pairings ({} nodes)", jc.nodes);
+        assert_eq!(
+            jc.hypothesis.num_paired(),
+            n,
+            "pairings ({} nodes)",
+            jc.nodes
+        );
         assert!(
             (jc.hypothesis.joint_d2 - d2).abs() <= 1e-8 * d2.max(1.0),
             "D² {} vs exhaustive {d2} ({} nodes)",
@@ -322,7 +334,10 @@ fn jcbb_on_large_trees_equals_the_exhaustive_search() {
             large += 1;
         }
         // Every other order ends jointly compatible with at most one pairing fewer.
-        for order in [ObservationOrder::FewestCandidatesFirst, ObservationOrder::Dynamic] {
+        for order in [
+            ObservationOrder::FewestCandidatesFirst,
+            ObservationOrder::Dynamic,
+        ] {
             let o = jcbb(
                 &compat,
                 &sc.p,
@@ -428,7 +443,12 @@ fn budgets_stop_exactly_where_they_say() {
 
 /// A point observation at `obs` (robot frame) against an a priori map point at `map` of a
 /// robot at `x` with covariance `p`; `D²` by the full test.
-fn point_pair(x: Location, obs: Vector2<f64>, map: Vector2<f64>, p: &DMatrix<f64>) -> (EntityModel, f64) {
+fn point_pair(
+    x: Location,
+    obs: Vector2<f64>,
+    map: Vector2<f64>,
+    p: &DMatrix<f64>,
+) -> (EntityModel, f64) {
     let o = point_entity(obs, Matrix2::identity() * 1e-6).unwrap();
     let g = point_entity(map, Matrix2::identity() * 1e-6).unwrap();
     let model = EntityModel::new(x, Some(0), vec![o], vec![MapFeature::a_priori(g)], 3).unwrap();
@@ -464,7 +484,12 @@ fn pre_gate_keeps_pairs_just_inside_the_gate() {
         }
         // Just outside the gate the full test rejects; the pre-gate may or may not.
         let dx_out = (1.01 * thr * 0.25).sqrt();
-        let (_, d2_out) = point_pair(x, Vector2::new(2.0 + dx_out, 1.0), Vector2::new(2.0, 1.0), &p);
+        let (_, d2_out) = point_pair(
+            x,
+            Vector2::new(2.0 + dx_out, 1.0),
+            Vector2::new(2.0, 1.0),
+            &p,
+        );
         assert!(d2_out > thr);
     }
     assert!(kept_near >= 2);
@@ -507,17 +532,28 @@ fn pre_gate_uses_the_a_priori_and_observation_covariances() {
     let p = DMatrix::zeros(3, 3);
     let x = Location::new(0.0, 0.0, 0.0);
     for (c_obs, c_map) in [(0.04, 1e-8), (1e-8, 0.04), (0.02, 0.02)] {
-        let o = point_entity(Vector2::new(3.0 + (0.95 * thr * 0.04f64).sqrt(), 0.0), Matrix2::identity() * c_obs).unwrap();
+        let o = point_entity(
+            Vector2::new(3.0 + (0.95 * thr * 0.04f64).sqrt(), 0.0),
+            Matrix2::identity() * c_obs,
+        )
+        .unwrap();
         let g = point_entity(Vector2::new(3.0, 0.0), Matrix2::identity() * c_map).unwrap();
         let model =
             EntityModel::new(x, Some(0), vec![o], vec![MapFeature::a_priori(g)], 3).unwrap();
         let lin = model.linearize(0, 0).unwrap().unwrap();
         let (d2, _) = mahalanobis(&lin, &p, 0, 0).unwrap();
         assert!(d2 <= thr, "{d2}");
-        assert!(model.pre_gate(0, 0, &p, &gate), "dropped ({c_obs}, {c_map})");
+        assert!(
+            model.pre_gate(0, 0, &p, &gate),
+            "dropped ({c_obs}, {c_map})"
+        );
     }
     // A map feature in the state: its block of P counts.
-    let o = point_entity(Vector2::new(3.0 + (0.95 * thr * 0.04f64).sqrt(), 0.0), Matrix2::identity() * 1e-8).unwrap();
+    let o = point_entity(
+        Vector2::new(3.0 + (0.95 * thr * 0.04f64).sqrt(), 0.0),
+        Matrix2::identity() * 1e-8,
+    )
+    .unwrap();
     let g = point_entity(Vector2::new(3.0, 0.0), Matrix2::identity() * 1e-8).unwrap();
     let mut p5 = DMatrix::zeros(5, 5);
     p5[(3, 3)] = 0.04;
@@ -539,7 +575,9 @@ fn edge_pre_gate_near_the_gate() {
     let sig = 0.02f64;
     let wall = Location::new(3.0, 0.0, std::f64::consts::FRAC_PI_2);
     let off = (0.95 * thr).sqrt() * sig * 2f64.sqrt();
-    let seen = x.inverse().compose(&Location::new(3.0 + off, 0.4, std::f64::consts::FRAC_PI_2));
+    let seen = x
+        .inverse()
+        .compose(&Location::new(3.0 + off, 0.4, std::f64::consts::FRAC_PI_2));
     let c = DMatrix::from_diagonal(&DVector::from_vec(vec![sig * sig, 1e-8]));
     let o = UncertainLocation::centered(seen, EntityKind::Edge, c.clone()).unwrap();
     let g = UncertainLocation::centered(wall, EntityKind::Edge, c.clone()).unwrap();
@@ -580,4 +618,3 @@ fn chi2_quantile_is_exact_where_the_library_is_not() {
     let small = ChiSquareGate::with_max_dof(0.05, 2).unwrap();
     assert!((small.threshold(3) - chi2_quantile(3, 0.05).unwrap()).abs() < 1e-12);
 }
-

@@ -159,7 +159,7 @@ fn golden(name: &str, every: usize) {
         });
     }
     let path = format!("{DATA}golden/{}.json", name.split('.').next().unwrap());
-    if std::env::var("REGENERATE").is_ok() {
+    if std::env::var("REGENERATE").is_ok_and(|v| v == "1") {
         std::fs::create_dir_all(format!("{DATA}golden")).unwrap();
         std::fs::write(&path, serde_json::to_string_pretty(&all).unwrap() + "\n").unwrap();
         return;

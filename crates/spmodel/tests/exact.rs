@@ -31,8 +31,16 @@ fn distance_and_difference_by_hand() {
     let w = d.difference(&c);
     close(w[2], 2.0 * PI - 6.2, 1e-12);
     // Only the translation, or only the angle.
-    close(Location::new(0.0, -2.0, 0.0).distance(&Location::identity()), 2.0, 1e-15);
-    close(Location::new(0.0, 0.0, -0.7).distance(&Location::identity()), 0.7, 1e-15);
+    close(
+        Location::new(0.0, -2.0, 0.0).distance(&Location::identity()),
+        2.0,
+        1e-15,
+    );
+    close(
+        Location::new(0.0, 0.0, -0.7).distance(&Location::identity()),
+        0.7,
+        1e-15,
+    );
 }
 
 #[test]
@@ -110,7 +118,12 @@ fn relative_location_covariance_matches_the_linear_formula() {
     }
     // The correlation matters: independent inputs give a clearly larger covariance.
     let ind = e.relative_to(&g, None).unwrap();
-    assert!(ind.cov.trace() > 1.5 * r.cov.trace(), "{} vs {}", ind.cov, r.cov);
+    assert!(
+        ind.cov.trace() > 1.5 * r.cov.trace(),
+        "{} vs {}",
+        ind.cov,
+        r.cov
+    );
     // Composition through an uncertain reference, with the same correlation.
     let l = e.compose_uncertain(&g, Some(&cross_d)).unwrap();
     let jr = differential_jacobian(&g.loc.inverse());
