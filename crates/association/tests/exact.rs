@@ -618,3 +618,70 @@ fn chi2_quantile_is_exact_where_the_library_is_not() {
     let small = ChiSquareGate::with_max_dof(0.05, 2).unwrap();
     assert!((small.threshold(3) - chi2_quantile(3, 0.05).unwrap()).abs() < 1e-12);
 }
+
+#[test]
+fn require_mutual_pairs_what_is_mutual_and_the_state_says_what_is_taken() {
+    // Reading 0 sees only feature 0 and no other reading sees feature 0: mutual.
+    // Reading 1 sees features 1 and 2 (ambiguous): left alone.
+    let (m, p) = tight_ruler(vec![1.0, 3.0], vec![1.01, 3.01, 2.99]);
+    let gate = ChiSquareGate::default();
+    let compat = CompatibilityMatrix::compute(&m, &p, &gate).unwrap();
+    assert_eq!(compat.candidates(1).len(), 2);
+    let mutual = UniqueCandidateOptions {
+        require_mutual: true,
+        ..Default::default()
+    };
+    let mut uc = UniqueCandidate::with_options(2, 3, mutual);
+    assert!(uc.rounds().is_empty());
+    let r = uc.round(&compat, &p, &gate).unwrap();
+    assert_eq!(r.pairs, vec![(0, 0)]);
+    assert!(uc.feature_used(0) && !uc.feature_used(1) && !uc.feature_used(2));
+    assert!(!uc.feature_used(99));
+    assert_eq!(uc.remaining_observations(), vec![1]);
+    assert_eq!(uc.rounds().len(), 1);
+    assert_eq!(uc.rounds()[0], r);
+    let again = uc.round(&compat, &p, &gate).unwrap();
+    assert!(again.pairs.is_empty());
+    assert_eq!(uc.rounds().len(), 1, "an empty round is not recorded");
+    assert_eq!(uc.hypothesis().pairing, vec![Some(0), None]);
+}
+
+#[test]
+fn conditional_rounds_test_the_increment_over_the_earlier_pairings() {
+    // Reading 0 alone is compatible but far out (D² ≈ 3.5 of the 3.84 gate). Given it,
+    // reading 1's candidate feature 1 adds ≈ 0.5 to the joint D² and feature 2 adds ≈ 6:
+    // only feature 1 is conditionally compatible, although both are individually. The
+    // test is on the increment D²(ℋ ∪ c) − D²(ℋ), not on the sum nor the ratio.
+    let m = Ruler {
+        z: vec![1.5916, 6.0],
+        c: vec![1.0, 6.0 - 0.4349, 6.0 - 0.1948],
+        r: 0.01,
+    };
+    let p = p1(0.09);
+    let gate = ChiSquareGate::default();
+    let compat = CompatibilityMatrix::compute(&m, &p, &gate).unwrap();
+    assert_eq!(compat.candidates(0).len(), 1);
+    assert_eq!(compat.candidates(1).len(), 2);
+    let (d0, _) = compat.joint_d2(&p, &[(0, 0)]).unwrap();
+    let (d01, _) = compat.joint_d2(&p, &[(0, 0), (1, 1)]).unwrap();
+    let (d02, _) = compat.joint_d2(&p, &[(0, 0), (1, 2)]).unwrap();
+    let thr = gate.threshold(1);
+    assert!(d0 > 3.3 && d0 < thr, "D²₀ {d0}");
+    assert!(d01 - d0 < 1.0 && d01 - d0 > 0.2, "increment {}", d01 - d0);
+    assert!(d02 - d0 > 5.0 && d02 / d0 < thr, "increment {}", d02 - d0);
+    let cond = UniqueCandidateOptions {
+        conditional: true,
+        ..Default::default()
+    };
+    let h = unique_candidate(&compat, &p, &gate, cond).unwrap();
+    assert_eq!(h.pairing, vec![Some(0), Some(1)]);
+    // The round's share of the joint D² is the increment.
+    let mut uc = UniqueCandidate::with_options(2, 3, cond);
+    uc.round(&compat, &p, &gate).unwrap();
+    let r2 = uc.round(&compat, &p, &gate).unwrap();
+    assert_eq!(r2.pairs, vec![(1, 1)]);
+    assert!((r2.joint_d2 - (d01 - d0)).abs() < 1e-9);
+    assert_eq!(r2.dim, 1);
+    let plain = unique_candidate(&compat, &p, &gate, UniqueCandidateOptions::default()).unwrap();
+    assert_eq!(plain.pairing, vec![Some(0), None]);
+}
