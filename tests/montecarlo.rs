@@ -111,3 +111,227 @@ fn study_of_100_runs_matches_the_docs() {
     assert!((0.6..=0.85).contains(&m.anis), "monocular ANIS {}", m.anis);
     assert!((0.6..=0.85).contains(&l.anis), "laser ANIS {}", l.anis);
 }
+
+/// `cps montecarlo` as a separate process in `dir` with `args`; returns (status, stdout,
+/// stderr).
+fn cps(args: &[&str], threads: usize) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cps"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", threads.to_string())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn read(p: &std::path::Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// The refusal is one line on stderr, exit 2, naming `what`.
+fn refused(r: &(i32, String, String), what: &str) {
+    assert_eq!(r.0, 2, "{r:?}");
+    let line = r.2.trim();
+    assert_eq!(line.lines().count(), 1, "{line}");
+    assert!(line.contains(what), "{line:?} should name {what:?}");
+}
+
+#[test]
+fn four_shards_as_processes_merge_to_the_unsharded_report() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s);
+    let s = |s: &str| p(s).display().to_string();
+    let study = ["montecarlo", "--laser-only", "--runs", "10", "--seed", "5"];
+    let whole_dir = s("whole");
+    let whole = [&study[..], &["--out", &whole_dir]].concat();
+    let r = cps(&whole, 2);
+    assert_eq!(r.0, 0, "{r:?}");
+    // Four shards, each its own process, at once, one thread each.
+    let children: Vec<_> = (1..=4)
+        .map(|k| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_cps"))
+                .args(study)
+                .args(["--shard", &format!("{k}/4"), "--out", &s("parts")])
+                .env("RAYON_NUM_THREADS", "1")
+                .output()
+                .unwrap()
+        })
+        .collect();
+    for c in &children {
+        assert!(c.status.success(), "{c:?}");
+    }
+    let r = cps(
+        &["montecarlo", "merge", &s("parts"), "--out", &s("merged")],
+        2,
+    );
+    assert_eq!(r.0, 0, "{r:?}");
+    for f in ["montecarlo.json", "montecarlo.md", "montecarlo.svg"] {
+        assert!(
+            read(&p("whole").join(f)) == read(&p("merged").join(f)),
+            "{f} differs between the unsharded and the merged study"
+        );
+    }
+    // Resumable: a shard whose complete part exists is skipped.
+    let r = cps(
+        &[&study[..], &["--shard", "2/4", "--out", &s("parts")]].concat(),
+        1,
+    );
+    assert_eq!(r.0, 0, "{r:?}");
+    assert!(r.1.contains("skipped"), "{r:?}");
+
+    // An incomplete set is refused; with --partial it is reported as partial.
+    let part = |k: usize| p("parts").join(format!("part-{k}-of-4.jsonl"));
+    let three: Vec<String> = [1, 2, 4]
+        .iter()
+        .map(|&k| part(k).display().to_string())
+        .collect();
+    let mut args: Vec<&str> = vec!["montecarlo", "merge"];
+    args.extend(three.iter().map(String::as_str));
+    let three_dir = s("three");
+    args.extend(["--out", &three_dir]);
+    refused(&cps(&args, 1), "shard(s) 3 of 4 missing");
+    assert!(!p("three").exists(), "nothing written on refusal");
+    args.push("--partial");
+    let r = cps(&args, 1);
+    assert_eq!(r.0, 0, "{r:?}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&read(&p("three").join("montecarlo.json"))).unwrap();
+    assert_eq!(
+        json["partial"]["shards_merged"],
+        serde_json::json!([1, 2, 4])
+    );
+    let runs = json["runs"].as_u64().unwrap();
+    assert!((6..10).contains(&runs), "{runs}");
+    assert!(
+        read(&p("three").join("montecarlo.md"))
+            .starts_with(b"## Monte Carlo consistency (PARTIAL)")
+    );
+
+    // A damaged part (one byte changed) is refused, naming the file.
+    let mut bytes = read(&part(3));
+    let at = bytes.len() / 2;
+    bytes[at] = if bytes[at] == b'1' { b'2' } else { b'1' };
+    std::fs::create_dir_all(p("bad")).unwrap();
+    for k in [1, 2, 4] {
+        std::fs::copy(part(k), p("bad").join(format!("part-{k}-of-4.jsonl"))).unwrap();
+    }
+    std::fs::write(p("bad").join("part-3-of-4.jsonl"), &bytes).unwrap();
+    refused(
+        &cps(&["montecarlo", "merge", &s("bad"), "--out", &s("x")], 1),
+        "part-3-of-4.jsonl",
+    );
+    // A truncated part too.
+    std::fs::write(p("bad").join("part-3-of-4.jsonl"), &read(&part(3))[..at]).unwrap();
+    refused(
+        &cps(&["montecarlo", "merge", &s("bad"), "--out", &s("x")], 1),
+        "part-3-of-4.jsonl",
+    );
+    // A part of another study (other options) is refused.
+    let r = cps(
+        &[
+            &study[..],
+            &[
+                "--set",
+                "laser.alpha=0.02",
+                "--shard",
+                "3/4",
+                "--out",
+                &s("other"),
+            ],
+        ]
+        .concat(),
+        1,
+    );
+    assert_eq!(r.0, 0, "{r:?}");
+    std::fs::copy(
+        p("other").join("part-3-of-4.jsonl"),
+        p("bad").join("part-3-of-4.jsonl"),
+    )
+    .unwrap();
+    refused(
+        &cps(&["montecarlo", "merge", &s("bad"), "--out", &s("x")], 1),
+        "not the same study",
+    );
+    // … and so is running a shard over another study's complete part.
+    let other = s("other");
+    let more_runs = [
+        "montecarlo",
+        "--laser-only",
+        "--runs",
+        "11",
+        "--seed",
+        "5",
+        "--shard",
+        "3/4",
+        "--out",
+        &other,
+    ];
+    refused(&cps(&more_runs, 1), "another study");
+    assert!(!p("x").exists(), "nothing written on refusal");
+}
+
+#[test]
+fn a_sharded_sweep_merges_to_the_unsharded_sweep() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = |x: &str| tmp.path().join(x).display().to_string();
+    let study = [
+        "montecarlo",
+        "--laser-only",
+        "--runs",
+        "3",
+        "--sweep",
+        "laser.alpha=0.01,0.05",
+        "--sweep",
+        "laser.sigma_phi_floor=0.0,0.002",
+    ];
+    let r = cps(&[&study[..], &["--out", &s("whole")]].concat(), 2);
+    assert_eq!(r.0, 0, "{r:?}");
+    for k in 1..=3 {
+        let r = cps(
+            &[
+                &study[..],
+                &["--shard", &format!("{k}/3"), "--out", &s("parts")],
+            ]
+            .concat(),
+            1,
+        );
+        assert_eq!(r.0, 0, "{r:?}");
+    }
+    let r = cps(
+        &["montecarlo", "merge", &s("parts"), "--out", &s("merged")],
+        1,
+    );
+    assert_eq!(r.0, 0, "{r:?}");
+    let md = read(&tmp.path().join("whole/sweep.md"));
+    assert!(md == read(&tmp.path().join("merged/sweep.md")));
+    assert!(
+        read(&tmp.path().join("whole/sweep.json")) == read(&tmp.path().join("merged/sweep.json"))
+    );
+    let md = String::from_utf8(md).unwrap();
+    // Four configurations, the first axis varying slowest.
+    assert!(
+        md.contains("| 4 | `laser.alpha=0.05` `laser.sigma_phi_floor=0.002` | laser_ekf | 3 |"),
+        "{md}"
+    );
+    assert!(tmp.path().join("whole/sweep.svg").exists());
+    assert!(tmp.path().join("merged/config-04/montecarlo.json").exists());
+    refused(
+        &cps(
+            &[
+                "montecarlo",
+                "--laser-only",
+                "--runs",
+                "2",
+                "--sweep",
+                "laser.nope=1,2",
+                "--out",
+                &s("y"),
+            ],
+            1,
+        ),
+        "laser.nope",
+    );
+}

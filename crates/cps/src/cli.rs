@@ -68,9 +68,45 @@ pub struct MonteCarloArgs {
     /// `monocular-eif`); repeatable.
     #[arg(long = "set", value_name = "EXPERIMENT.NAME=VALUE")]
     pub set: Vec<String>,
-    /// Output directory.
+    /// Sweep an option over values: `EXPERIMENT.NAME=V1,V2,…`; repeatable, the study runs
+    /// the grid of all combinations (first `--sweep` varying slowest) on the same seeds and
+    /// writes a table and a figure per configuration (`sweep.md`, `sweep.svg`).
+    #[arg(long = "sweep", value_name = "EXPERIMENT.NAME=V1,V2,...")]
+    pub sweep: Vec<String>,
+    /// Run only part K of N of the study (1 ≤ K ≤ N; a contiguous block of its runs) and
+    /// write it as `part-K-of-N.jsonl` into `--out`; skipped if that complete part is
+    /// there. Merge the parts with `cps montecarlo merge`.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<crate::montecarlo::Shard>,
+    /// Output directory (the report, or with `--shard` the part).
     #[arg(long, default_value = "out-montecarlo")]
     pub out: PathBuf,
+    /// `merge`: merge the parts of a sharded study.
+    #[command(subcommand)]
+    pub command: Option<MonteCarloCommand>,
+}
+
+/// Subcommands of `cps montecarlo`.
+#[derive(Debug, Subcommand)]
+pub enum MonteCarloCommand {
+    /// Merge the parts written by `cps montecarlo --shard K/N` into the study's report,
+    /// byte-identical to the report of the unsharded study.
+    Merge(MergeArgs),
+}
+
+/// Options of `cps montecarlo merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Part files (`part-K-of-N.jsonl`), or directories holding them.
+    #[arg(required = true, value_name = "PART")]
+    pub parts: Vec<PathBuf>,
+    /// Output directory of the report.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Report what is there when shards are missing (the report says so) instead of
+    /// refusing.
+    #[arg(long)]
+    pub partial: bool,
 }
 
 /// Options of `cps landmarks`.
@@ -386,6 +422,10 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
 }
 
 fn montecarlo(a: &MonteCarloArgs) -> Result<(), CliError> {
+    use crate::montecarlo::{Configuration, StudySpec, part, sweep};
+    if let Some(MonteCarloCommand::Merge(m)) = &a.command {
+        return montecarlo_merge(m);
+    }
     if a.runs == 0 {
         return Err(CliError::Input("--runs: must be at least 1".into()));
     }
@@ -393,20 +433,177 @@ fn montecarlo(a: &MonteCarloArgs) -> Result<(), CliError> {
         Some(p) => cps_sim::Scenario::from_file(p)?,
         None => cps_sim::Scenario::cps_lab()?,
     };
-    let opts: crate::montecarlo::StudyOptions =
+    let base: crate::montecarlo::StudyOptions =
         apply_overrides(&crate::montecarlo::StudyOptions::default(), &a.set)?;
+    let axes: Vec<sweep::SweepAxis> = a
+        .sweep
+        .iter()
+        .map(|s| s.parse().map_err(|e| CliError::Input(one_line(&e))))
+        .collect::<Result<_, _>>()?;
+    let points = sweep::grid(&axes).map_err(|e| CliError::Input(one_line(&e)))?;
+    let configurations = points
+        .into_iter()
+        .map(|settings| {
+            let options = apply_overrides(&base, &settings).map_err(|e| match e {
+                CliError::Input(m) => CliError::Input(m.replacen("--set", "--sweep", 1)),
+                other => other,
+            })?;
+            Ok(Configuration { settings, options })
+        })
+        .collect::<Result<Vec<_>, CliError>>()?;
+    let spec = StudySpec {
+        runs: a.runs,
+        first_seed: a.seed,
+        laser_only: a.laser_only,
+        configurations,
+        sweep: !axes.is_empty(),
+    };
     let t = Instant::now();
-    let r = crate::montecarlo::run_with(&scenario, a.runs, a.seed, a.laser_only, &opts)
-        .map_err(|e| CliError::Input(one_line(&e)))?;
-    crate::montecarlo::write(&a.out, &r)?;
-    println!("{}", crate::montecarlo::markdown(&r));
+    let mc_err = |e: crate::montecarlo::MonteCarloError| CliError::Input(one_line(&e));
+    if let Some(shard) = a.shard {
+        let (start, end) = shard.range(spec.items());
+        let what = format!(
+            "shard {shard}: runs {}–{} of {}",
+            start + 1,
+            end,
+            spec.items()
+        );
+        println!("{what}");
+        let progress = RunProgress::new(end - start, &format!("shard {shard}"));
+        let done = part::run_shard(&scenario, &spec, shard, &a.out, &|| progress.tick());
+        progress.finish();
+        match done.map_err(|e| match e {
+            crate::montecarlo::MonteCarloError::Part(part::PartError::Io { .. }) => {
+                CliError::Failure(one_line(&e))
+            }
+            e => mc_err(e),
+        })? {
+            part::ShardOutcome::Skipped(p) => {
+                println!("{what}: complete part exists, skipped ({})", p.display());
+            }
+            part::ShardOutcome::Written { path, replaced } => println!(
+                "{what} in {:.1} s{}; part in {}",
+                t.elapsed().as_secs_f64(),
+                if replaced {
+                    " (replaced a damaged part)"
+                } else {
+                    ""
+                },
+                path.display()
+            ),
+        }
+        return Ok(());
+    }
+    let progress = RunProgress::new(spec.items(), "runs");
+    let reports = crate::montecarlo::run_study(&scenario, &spec, &|| progress.tick());
+    progress.finish();
+    let reports: std::collections::BTreeMap<usize, _> =
+        reports.map_err(mc_err)?.into_iter().enumerate().collect();
+    write_study(&a.out, &spec, &scenario.name, &reports)?;
     println!(
         "{} runs in {:.1} s; results in {}",
-        a.runs,
+        spec.items(),
         t.elapsed().as_secs_f64(),
         a.out.display()
     );
     Ok(())
+}
+
+/// Writes a study's outputs (one report, or a sweep's table, figure and reports) and
+/// prints its Markdown.
+fn write_study(
+    out: &Path,
+    spec: &crate::montecarlo::StudySpec,
+    scenario: &str,
+    reports: &std::collections::BTreeMap<usize, crate::montecarlo::MonteCarloReport>,
+) -> Result<(), CliError> {
+    use crate::montecarlo::sweep;
+    if spec.sweep {
+        let t = sweep::table(spec, scenario, reports);
+        sweep::write(out, &t, reports)?;
+        println!("{}", sweep::markdown(&t));
+    } else if let Some(r) = reports.values().next() {
+        crate::montecarlo::write(out, r)?;
+        println!("{}", crate::montecarlo::markdown(r));
+    } else {
+        return Err(CliError::Input("no run in the parts merged".into()));
+    }
+    Ok(())
+}
+
+fn montecarlo_merge(m: &MergeArgs) -> Result<(), CliError> {
+    use crate::montecarlo::part;
+    let t = Instant::now();
+    let err = |e: &dyn std::error::Error| CliError::Input(one_line(e));
+    let files = part::part_files(&m.parts).map_err(|e| err(&e))?;
+    let merged = part::merge(&files, m.partial).map_err(|e| err(&e))?;
+    let scenario = merged
+        .reports
+        .values()
+        .next()
+        .map(|r| r.scenario.clone())
+        .unwrap_or_default();
+    write_study(&m.out, &merged.study, &scenario, &merged.reports)?;
+    println!(
+        "{} parts merged{} in {:.1} s; results in {}",
+        files.len(),
+        if merged.partial { " (PARTIAL)" } else { "" },
+        t.elapsed().as_secs_f64(),
+        m.out.display()
+    );
+    Ok(())
+}
+
+/// Progress over a study's runs: a bar with the ETA on a terminal; otherwise (batch jobs'
+/// logs) a line at every tenth of the runs with the ETA.
+struct RunProgress {
+    bar: indicatif::ProgressBar,
+    label: String,
+    total: usize,
+    done: std::sync::atomic::AtomicUsize,
+    start: Instant,
+}
+
+impl RunProgress {
+    fn new(total: usize, label: &str) -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some(total as u64),
+            indicatif::ProgressDrawTarget::stderr(),
+        );
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} runs ({elapsed}, ETA {eta})",
+        ) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_message(label.to_owned());
+        Self {
+            bar,
+            label: label.into(),
+            total,
+            done: std::sync::atomic::AtomicUsize::new(0),
+            start: Instant::now(),
+        }
+    }
+
+    fn tick(&self) {
+        self.bar.inc(1);
+        let n = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if self.bar.is_hidden()
+            && self.total > 0
+            && (n * 10 / self.total) > ((n - 1) * 10 / self.total)
+        {
+            let el = self.start.elapsed().as_secs_f64();
+            let eta = el / n as f64 * (self.total - n) as f64;
+            eprintln!(
+                "{}: {n}/{} runs, {:.0} s elapsed, ETA {:.0} s",
+                self.label, self.total, el, eta
+            );
+        }
+    }
+
+    fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
 }
 
 fn landmarks(a: &LandmarksArgs) -> Result<(), CliError> {

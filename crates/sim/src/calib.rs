@@ -154,21 +154,68 @@ fn grid_shade(grid: &GridSpec, u: f64, v: f64) -> Option<f64> {
     Some(if inside { 0.08 } else { 0.85 })
 }
 
+/// The pixels `(columns, rows)` (half-open ranges) that can see the part `extent =
+/// [u0, v0, u1, v1]` (m, pattern coordinates) of the board at `x_rp`: the bounding box of
+/// its outline's image (128 points a side), widened by 2 pixels. `None` if part of the
+/// outline is behind the camera (then every pixel is traced).
+fn board_window(
+    camera: &SimCamera,
+    x_rp: &Pose3,
+    extent: [f64; 4],
+) -> Option<(std::ops::Range<usize>, std::ops::Range<usize>)> {
+    const N: usize = 128;
+    let [u0, v0, u1, v1] = extent;
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for side in 0..4 {
+        for k in 0..=N {
+            let t = k as f64 / N as f64;
+            let (u, v) = match side {
+                0 => (u0 + t * (u1 - u0), v0),
+                1 => (u1, v0 + t * (v1 - v0)),
+                2 => (u1 - t * (u1 - u0), v1),
+                _ => (u0, v1 - t * (v1 - v0)),
+            };
+            let p = x_rp.transform(&Vector3::new(u, v, 0.0));
+            let px = camera.project_world(&Location::identity(), &p).ok()?;
+            lo = [lo[0].min(px.x), lo[1].min(px.y)];
+            hi = [hi[0].max(px.x), hi[1].max(px.y)];
+        }
+    }
+    let (w, h) = (
+        camera.intrinsics.width as usize,
+        camera.intrinsics.height as usize,
+    );
+    let range = |a: f64, b: f64, n: usize| {
+        let a = (a - 2.0).floor().clamp(0.0, n as f64) as usize;
+        let b = ((b + 2.0).ceil() + 1.0).clamp(0.0, n as f64) as usize;
+        a..b.max(a)
+    };
+    Some((range(lo[0], hi[0], w), range(lo[1], hi[1], h)))
+}
+
 /// Ray traces a planar board over the room's intensities: `shade(u, v)` gives the board's
-/// intensity at its own coordinates (`None` off the board).
+/// intensity at its own coordinates (`None` off the board, which lies inside `extent`,
+/// `[u0, v0, u1, v1]` in m). Only the pixels of [`board_window`] are traced (the others
+/// cannot see the board), each with 4 × 4 rays.
 fn overlay_board(
     buf: &mut [f32],
     camera: &SimCamera,
     x_rp: &Pose3,
+    extent: [f64; 4],
     shade: &(dyn Fn(f64, f64) -> Option<f64> + Sync),
 ) {
     let w = camera.intrinsics.width as usize;
+    let h = camera.intrinsics.height as usize;
     let r_cr = rotation_robot_to_camera(camera.x_rc.phi); // robot → camera
     let c_r = Vector3::new(camera.x_rc.x, camera.x_rc.y, camera.height);
     let n = x_rp.rotation.column(2).into_owned();
     const SS: usize = 4;
+    let (cols, rows) = board_window(camera, x_rp, extent).unwrap_or((0..w, 0..h));
     buf.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
-        for (i, px) in row.iter_mut().enumerate() {
+        if !rows.contains(&j) {
+            return;
+        }
+        for (i, px) in row.iter_mut().enumerate().take(cols.end).skip(cols.start) {
             let mut acc = 0.0;
             let mut hits = 0usize;
             for sj in 0..SS {
@@ -213,7 +260,7 @@ pub fn calibration_shots(
     let spec = &scenario.calibration;
     let render = &scenario.render;
     let room = calibration_room(None)?;
-    let shader = Shader::new(render, room.wall_height);
+    let shader = Shader::new(render, &room);
     let x_wr = Location::identity();
     // Laser–camera target: the board's front face at x = d, across y ∈ [−W/2, W/2].
     let d = spec.laser_target_distance;
@@ -251,6 +298,12 @@ pub fn calibration_shots(
         }
         jobs.push((ci, CalibrationTarget::LaserCamera, target_pose));
     }
+    // The room seen by each camera (the same under every board).
+    let rooms: Vec<Vec<f32>> = cameras
+        .par_iter()
+        .zip(tables)
+        .map(|(cam, t)| render_intensity(&room, &shader, cam, t, &x_wr))
+        .collect();
     let shots = jobs
         .into_par_iter()
         .enumerate()
@@ -260,11 +313,15 @@ pub fn calibration_shots(
                 cam.intrinsics.width as usize,
                 cam.intrinsics.height as usize,
             );
-            let mut buf = render_intensity(&room, &shader, cam, &tables[ci], &x_wr);
+            let mut buf = rooms[ci].clone();
             match &target {
                 CalibrationTarget::Grid { grid, .. } => {
                     let g = grid.clone();
-                    overlay_board(&mut buf, cam, &x_rp, &move |u, v| grid_shade(&g, u, v));
+                    let p = g.spacing;
+                    let extent = [-p, -p, g.squares_x as f64 * p, g.squares_y as f64 * p];
+                    overlay_board(&mut buf, cam, &x_rp, extent, &move |u, v| {
+                        grid_shade(&g, u, v)
+                    });
                 }
                 CalibrationTarget::LaserCamera => {
                     // The board's face in a frame B with x along the board, y up, z towards
@@ -274,7 +331,8 @@ pub fn calibration_shots(
                         translation: x_rp.translation,
                     };
                     let half = LASER_TARGET_WIDTH / 2.0;
-                    overlay_board(&mut buf, cam, &board, &move |u, v| {
+                    let extent = [-half, 0.0, half, LASER_TARGET_HEIGHT];
+                    overlay_board(&mut buf, cam, &board, extent, &move |u, v| {
                         if u.abs() <= half && (0.0..=LASER_TARGET_HEIGHT).contains(&v) {
                             Some(if u.abs() < LASER_TARGET_STRIPE / 2.0 {
                                 0.1

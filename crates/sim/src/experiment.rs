@@ -207,6 +207,22 @@ pub fn simulate_laser_only(scenario: &Scenario, seed: u64) -> Result<Experiment>
 /// [`crate::SimError`] for an invalid scenario (bad rectangle, waypoint too close to a wall,
 /// camera parameters the model rejects).
 pub fn simulate_with(scenario: &Scenario, seed: u64, options: &SimOptions) -> Result<Experiment> {
+    simulate_cameras(scenario, seed, options, None)
+}
+
+/// [`simulate_with`], rendering the step images of only the cameras `only` (indices in the
+/// rig; `None`: all). The other cameras' images are left empty (0 × 0). Each image draws
+/// from its own random stream, so the images made are exactly those of [`simulate_with`]:
+/// a study that reads one camera need not render the others.
+///
+/// # Errors
+/// As [`simulate_with`].
+pub fn simulate_cameras(
+    scenario: &Scenario,
+    seed: u64,
+    options: &SimOptions,
+    only: Option<&[usize]>,
+) -> Result<Experiment> {
     scenario.validate()?;
     let world = World::build(&scenario.world)?;
     let map = measure_map(&world, scenario.map.edge_sigma, seed);
@@ -243,11 +259,14 @@ pub fn simulate_with(scenario: &Scenario, seed: u64, options: &SimOptions) -> Re
     };
     let n_cam = cameras.len();
     let images: Vec<Vec<GrayImage>> = if options.images && scenario.render.enabled && n_cam > 0 {
-        let shader = Shader::new(&scenario.render, world.wall_height);
+        let shader = Shader::new(&scenario.render, &world);
         let flat: Vec<GrayImage> = (0..trajectory.steps.len() * n_cam)
             .into_par_iter()
             .map(|job| {
                 let (k, c) = (job / n_cam, job % n_cam);
+                if only.is_some_and(|o| !o.contains(&c)) {
+                    return GrayImage::new(0, 0);
+                }
                 let mut rng = rng_for(seed, Stream::Camera, job as u64);
                 render_image(
                     &world,

@@ -15,7 +15,7 @@ pub mod world;
 
 pub use error::{Result, SimError};
 pub use experiment::{
-    Experiment, MapEdge, MapWall, MeasuredMap, SimOptions, VisibleEdge, simulate,
+    Experiment, MapEdge, MapWall, MeasuredMap, SimOptions, VisibleEdge, simulate, simulate_cameras,
     simulate_laser_only, simulate_with,
 };
 pub use output::{dataset_digest, to_dataset, write_dataset};

@@ -27,6 +27,22 @@
 //! The blur is hand-written (separable, on `f32`, before quantisation) because it must act on
 //! the linear intensities and keep edges exactly where they are; `image`'s blur works on the
 //! quantised pixels.
+//!
+//! # Cost
+//! The work per image is what the scene needs: one 2D ray cast per interval of the
+//! visibility partition (tens per image, not one per pixel); per pixel, the intersection
+//! with the one wall its span names, from that wall's constants computed once per image
+//! (`start − c`, `end − start`, `(start − c) × (end − start)`, its length), and for the
+//! common pixel that shows only that wall, only the floor or only the ceiling a direct path
+//! without the coverage fractions; the texture's lattice hashes are tabulated once per
+//! surface (`Lattice`), each wall's paint (albedo · light · per-wall variation) once per
+//! wall; the blur runs as two passes along the rows (the vertical one accumulates whole
+//! rows); noise and quantisation in one pass. No allocation per pixel: one intensity
+//! buffer, one blur buffer and the image per image. Every shortcut performs the same
+//! floating-point operations in the same order as the direct formulas, so the images are
+//! bit-identical to those of the direct renderer (tests `blur_is_bit_identical_…`,
+//! `cached_texture_is_bit_identical_…`, `inline_floor_and_rounding_…`; the default dataset's
+//! files compare equal byte for byte). Figures: docs/performance.md.
 
 use image::GrayImage;
 use nalgebra::{Point2, Vector2};
@@ -150,6 +166,32 @@ fn visibility_partition(
     spans
 }
 
+/// `x.floor()` without the library call (x86-64 without SSE4.1 has no rounding
+/// instruction): the same value for every |x| < 2⁵², and `f64::floor` beyond.
+#[inline(always)]
+fn floor(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let t = x as i64 as f64; // truncation, exact in this range
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x.floor()
+    }
+}
+
+/// `v.round().clamp(0.0, 255.0) as u8` (round half away from zero) without the library call.
+#[inline(always)]
+fn round_to_u8(v: f64) -> u8 {
+    if v >= 255.0 {
+        255
+    } else if v > 0.0 {
+        let t = v as u32; // truncation
+        let f = v - f64::from(t);
+        (t + u32::from(f >= 0.5)) as u8
+    } else {
+        0
+    }
+}
+
 /// Deterministic hash of lattice coordinates to [−1, 1].
 #[inline]
 fn hash(ix: i64, iy: i64, salt: u64) -> f64 {
@@ -185,21 +227,129 @@ fn texture(x: f64, y: f64, salt: u64) -> f64 {
     0.65 * value_noise(x * 2.5, y * 2.5, salt) + 0.35 * value_noise(x * 9.0, y * 9.0, salt ^ 0x5A5A)
 }
 
+/// The value-noise lattice of one surface and octave: the hashes of the lattice points
+/// over the surface's extent, computed once (a point outside falls back to [`hash`], so
+/// the result is exactly [`value_noise`]'s).
+#[derive(Debug, Clone)]
+struct Lattice {
+    salt: u64,
+    ix0: i64,
+    iy0: i64,
+    nx: usize,
+    ny: usize,
+    v: Vec<f64>,
+}
+
+impl Lattice {
+    /// The lattice of `salt` covering `[x0, x1] × [y0, y1]` (lattice units).
+    fn new(salt: u64, x0: f64, x1: f64, y0: f64, y1: f64) -> Self {
+        let (ix0, iy0) = (x0.floor() as i64 - 1, y0.floor() as i64 - 1);
+        let (ix1, iy1) = (x1.ceil() as i64 + 2, y1.ceil() as i64 + 2);
+        let (nx, ny) = ((ix1 - ix0) as usize, (iy1 - iy0) as usize);
+        let mut v = Vec::with_capacity(nx * ny);
+        for iy in iy0..iy1 {
+            for ix in ix0..ix1 {
+                v.push(hash(ix, iy, salt));
+            }
+        }
+        Self {
+            salt,
+            ix0,
+            iy0,
+            nx,
+            ny,
+            v,
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, ix: i64, iy: i64) -> f64 {
+        let (a, b) = (ix.wrapping_sub(self.ix0), iy.wrapping_sub(self.iy0));
+        if (a as u64) < self.nx as u64 && (b as u64) < self.ny as u64 {
+            self.v[b as usize * self.nx + a as usize]
+        } else {
+            hash(ix, iy, self.salt)
+        }
+    }
+
+    /// [`value_noise`] at `(x, y)` with this lattice's salt.
+    #[inline(always)]
+    fn noise(&self, x: f64, y: f64) -> f64 {
+        let (fx, fy) = (floor(x), floor(y));
+        let (tx, ty) = (x - fx, y - fy);
+        let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
+        let (ix, iy) = (fx as i64, fy as i64);
+        let a = self.get(ix, iy);
+        let b = self.get(ix + 1, iy);
+        let c = self.get(ix, iy + 1);
+        let d = self.get(ix + 1, iy + 1);
+        let top = a + (b - a) * sx;
+        let bot = c + (d - c) * sx;
+        top + (bot - top) * sy
+    }
+}
+
+/// The two octaves of [`texture`] of one surface.
+#[derive(Debug, Clone)]
+struct Texture([Lattice; 2]);
+
+impl Texture {
+    /// The texture of `salt` over `[x0, x1] × [y0, y1]` (m).
+    fn new(salt: u64, x0: f64, x1: f64, y0: f64, y1: f64) -> Self {
+        Self([
+            Lattice::new(salt, 2.5 * x0, 2.5 * x1, 2.5 * y0, 2.5 * y1),
+            Lattice::new(salt ^ 0x5A5A, 9.0 * x0, 9.0 * x1, 9.0 * y0, 9.0 * y1),
+        ])
+    }
+
+    /// [`texture`] at `(x, y)`.
+    #[inline(always)]
+    fn at(&self, x: f64, y: f64) -> f64 {
+        0.65 * self.0[0].noise(x * 2.5, y * 2.5) + 0.35 * self.0[1].noise(x * 9.0, y * 9.0)
+    }
+}
+
 /// Shading of the world's surfaces.
 #[derive(Debug, Clone)]
 pub(crate) struct Shader {
     spec: RenderSpec,
     light: Vector2<f64>,
     wall_height: f64,
+    /// Per wall: `albedo · light · (1 + 0.03·hash(id))`, its light, its texture.
+    walls: Vec<(f64, f64, Texture)>,
+    floor: Texture,
+    ceiling: Texture,
 }
 
 impl Shader {
-    pub(crate) fn new(spec: &RenderSpec, wall_height: f64) -> Self {
+    pub(crate) fn new(spec: &RenderSpec, world: &World) -> Self {
         let a = spec.light_azimuth_deg.to_radians();
+        let light = Vector2::new(a.cos(), a.sin());
+        let h = world.wall_height;
+        let walls = world
+            .walls
+            .iter()
+            .map(|w| {
+                let albedo = match w.surface {
+                    Surface::Wall => spec.wall_albedo,
+                    Surface::Door => spec.door_albedo,
+                    Surface::Column => spec.column_albedo,
+                };
+                let l = spec.ambient + spec.diffuse * 0.5 * (1.0 + w.normal.dot(&light));
+                let mut i = albedo * l;
+                // Per-wall variation of paint (±3 %), fixed by the wall's identity.
+                i *= 1.0 + 0.03 * hash(w.id as i64, 7, 11);
+                (i, l, Texture::new(w.id as u64 + 1, 0.0, w.length(), 0.0, h))
+            })
+            .collect();
+        let [x0, y0, x1, y1] = world.bounds;
         Self {
             spec: spec.clone(),
-            light: Vector2::new(a.cos(), a.sin()),
-            wall_height,
+            light,
+            wall_height: h,
+            walls,
+            floor: Texture::new(0xF100, x0, x1, y0, y1),
+            ceiling: Texture::new(0xCE11, x0, x1, y0, y1),
         }
     }
 
@@ -214,17 +364,25 @@ impl Shader {
         z: f64,
     ) -> f64 {
         let sp = &self.spec;
-        let albedo = match surface {
-            Surface::Wall => sp.wall_albedo,
-            Surface::Door => sp.door_albedo,
-            Surface::Column => sp.column_albedo,
+        let (mut i, light) = match self.walls.get(id) {
+            Some((i, l, _)) => (*i, *l),
+            None => {
+                let albedo = match surface {
+                    Surface::Wall => sp.wall_albedo,
+                    Surface::Door => sp.door_albedo,
+                    Surface::Column => sp.column_albedo,
+                };
+                let light = sp.ambient + sp.diffuse * 0.5 * (1.0 + n.dot(&self.light));
+                let i = albedo * light * (1.0 + 0.03 * hash(id as i64, 7, 11));
+                (i, light)
+            }
         };
-        let light = sp.ambient + sp.diffuse * 0.5 * (1.0 + n.dot(&self.light));
-        let mut i = albedo * light;
-        // Per-wall variation of paint (±3 %), fixed by the wall's identity.
-        i *= 1.0 + 0.03 * hash(id as i64, 7, 11);
         if sp.texture_amplitude > 0.0 {
-            i *= 1.0 + sp.texture_amplitude * texture(s, z, id as u64 + 1);
+            let t = match self.walls.get(id) {
+                Some((_, _, tex)) => tex.at(s, z),
+                None => texture(s, z, id as u64 + 1),
+            };
+            i *= 1.0 + sp.texture_amplitude * t;
         }
         if z < 0.08 {
             i *= 0.55; // baseboard
@@ -239,7 +397,7 @@ impl Shader {
         let sp = &self.spec;
         let mut i = sp.floor_albedo * (sp.ambient + 0.5 * sp.diffuse);
         if sp.texture_amplitude > 0.0 {
-            i *= 1.0 + 2.0 * sp.texture_amplitude * texture(p.x, p.y, 0xF100);
+            i *= 1.0 + 2.0 * sp.texture_amplitude * self.floor.at(p.x, p.y);
         }
         i
     }
@@ -249,7 +407,7 @@ impl Shader {
         let sp = &self.spec;
         let mut i = sp.ceiling_albedo * (sp.ambient + 0.3 * sp.diffuse);
         if sp.texture_amplitude > 0.0 {
-            i *= 1.0 + sp.texture_amplitude * texture(p.x, p.y, 0xCE11);
+            i *= 1.0 + sp.texture_amplitude * self.ceiling.at(p.x, p.y);
         }
         i
     }
@@ -282,18 +440,48 @@ pub(crate) fn render_intensity(
     );
     let (w, h) = (tables.w, tables.h);
     let mut out = vec![0.0f32; w * h];
+    if w == 0 {
+        return out;
+    }
     let (hs, hc) = heading.sin_cos();
+    let fast: Vec<Option<SpanWall>> = spans
+        .iter()
+        .map(|sp| sp.wall.map(|wi| SpanWall::new(&world.walls[wi], &c)))
+        .collect();
     for j in 0..h {
         let az_row = &tables.az[j * (w + 1)..(j + 1) * (w + 1)];
         let s_top_row = &tables.slope[j * w..(j + 1) * w];
         let s_bot_row = &tables.slope[(j + 1) * w..(j + 2) * w];
         let row = &mut out[j * w..(j + 1) * w];
-        // spans are sorted by azimuth; columns go from large to small azimuth
+        // Spans are sorted by azimuth and columns go from large to small azimuth, so the
+        // first span reaching past a pixel's lower boundary only moves down along the row.
+        let mut first = spans.partition_point(|sp| sp.a1 <= az_row[1]);
         for i in 0..w {
             let (hi, lo) = (az_row[i], az_row[i + 1]);
             let width = hi - lo;
             let (s_top, s_bot) = (s_top_row[i], s_bot_row[i]);
-            let mut k = spans.partition_point(|sp| sp.a1 <= lo);
+            while first > 0 && spans[first - 1].a1 > lo {
+                first -= 1;
+            }
+            while first < spans.len() && spans[first].a1 <= lo {
+                first += 1;
+            }
+            // The common case, a pixel inside one wall's span showing only that wall, only
+            // the floor or only the ceiling: the same arithmetic as `sample`, with the wall's
+            // constants hoisted out of the loop.
+            if let (Some(sp), Some(Some(f))) = (spans.get(first), fast.get(first))
+                && sp.a0 <= lo
+                && sp.a1 >= hi
+                && width > 0.0
+            {
+                let (mc, ms) = tables.mid_dir[j * w + i];
+                let d = Vector2::new(hc * mc - hs * ms, hs * mc + hc * ms);
+                if let Some(v) = f.shade(shader, &c, &d, h_cam, wall_h, s_top, s_bot) {
+                    row[i] = v as f32;
+                    continue;
+                }
+            }
+            let mut k = first;
             let mut acc = 0.0;
             while k < spans.len() && spans[k].a0 < hi {
                 let sp = spans[k];
@@ -318,6 +506,96 @@ pub(crate) fn render_intensity(
         }
     }
     out
+}
+
+/// The constants of a span's wall seen from the camera at `c` (see [`intersect`]).
+#[derive(Debug, Clone, Copy)]
+struct SpanWall {
+    id: usize,
+    surface: Surface,
+    normal: Vector2<f64>,
+    /// `end − start`.
+    e: Vector2<f64>,
+    /// `start − c`.
+    q: Vector2<f64>,
+    /// `q × e`, the numerator of the ray parameter.
+    num_t: f64,
+    /// `|e|`.
+    length: f64,
+}
+
+impl SpanWall {
+    fn new(w: &crate::world::Wall, c: &Vector2<f64>) -> Self {
+        let e = w.end - w.start;
+        let q = w.start - c;
+        Self {
+            id: w.id,
+            surface: w.surface,
+            normal: w.normal,
+            e,
+            q,
+            num_t: q.x * e.y - q.y * e.x,
+            length: e.norm(),
+        }
+    }
+
+    /// What [`sample`] gives for the ray `c + t d` through a pixel (slopes `s_top`, `s_bot`)
+    /// that shows only this wall, only the floor or only the ceiling — bit for bit, the same
+    /// operations in the same order; `None` otherwise (the caller then uses [`sample`]).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn shade(
+        &self,
+        shader: &Shader,
+        c: &Vector2<f64>,
+        d: &Vector2<f64>,
+        h_cam: f64,
+        wall_h: f64,
+        s_top: f64,
+        s_bot: f64,
+    ) -> Option<f64> {
+        // `intersect`
+        if d.dot(&self.normal) >= 0.0 {
+            return None;
+        }
+        let denom = d.x * self.e.y - d.y * self.e.x;
+        if denom.abs() < 1e-15 {
+            return None;
+        }
+        let t = self.num_t / denom;
+        let u = (self.q.x * d.y - self.q.y * d.x) / denom;
+        if !(t >= 0.0 && (-1e-12..=1.0 + 1e-12).contains(&u)) {
+            return None;
+        }
+        let s = u.clamp(0.0, 1.0) * self.length;
+        let z_top = h_cam + s_top * t;
+        let z_bot = h_cam + s_bot * t;
+        let span = z_top - z_bot;
+        if span.is_nan() || span < 1e-12 {
+            return None; // `sample` would floor the span at 1e-12
+        }
+        let s_mid = 0.5 * (s_top + s_bot);
+        if z_bot >= 0.0 && z_top <= wall_h {
+            let zm = 0.5 * (z_bot.max(0.0) + z_top.min(wall_h));
+            Some(shader.wall(self.id, &self.normal, self.surface, s, zm))
+        } else if z_top <= 0.0 {
+            let tf = if s_mid < -1e-9 {
+                (h_cam / -s_mid).min(t)
+            } else {
+                t
+            };
+            Some(shader.floor(&(c + d * tf)))
+        } else if z_bot >= wall_h {
+            let tc = if s_mid > 1e-9 {
+                ((wall_h - h_cam) / s_mid).min(t)
+            } else {
+                t
+            };
+            Some(shader.ceiling(&(c + d * tc)))
+        } else {
+            None
+        }
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -379,38 +657,70 @@ fn sample(
     acc
 }
 
-/// Separable Gaussian blur of a row-major `w × h` buffer (edges clamped).
-pub(crate) fn blur(buf: &mut [f32], w: usize, h: usize, sigma: f64) {
-    if sigma <= 0.0 || w == 0 || h == 0 {
-        return;
-    }
+/// The normalised Gaussian kernel of σ `sigma` (pixels), radius `⌈3σ⌉`.
+fn gaussian_kernel(sigma: f64) -> Vec<f32> {
     let r = (3.0 * sigma).ceil() as isize;
     let mut k: Vec<f32> = (-r..=r)
         .map(|x| (-(x * x) as f64 / (2.0 * sigma * sigma)).exp() as f32)
         .collect();
     let sum: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= sum);
+    k
+}
+
+/// Separable Gaussian blur of a row-major `w × h` buffer (edges clamped).
+///
+/// Both passes run along the rows (the vertical one accumulates whole rows, so it reads
+/// memory in order and vectorises); each output pixel is `Σₜ kₜ·xₜ` summed in the kernel's
+/// order, starting from 0, exactly as the direct formula.
+pub(crate) fn blur(buf: &mut [f32], w: usize, h: usize, sigma: f64) {
+    if sigma <= 0.0 || w == 0 || h == 0 {
+        return;
+    }
+    let k = gaussian_kernel(sigma);
+    let r = (k.len() / 2) as isize;
     let mut tmp = vec![0.0f32; w * h];
-    for j in 0..h {
-        let row = &buf[j * w..(j + 1) * w];
-        for i in 0..w {
-            let mut a = 0.0;
-            for (t, kv) in k.iter().enumerate() {
-                let ii = (i as isize + t as isize - r).clamp(0, w as isize - 1) as usize;
-                a += kv * row[ii];
+    for (row, out) in buf.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        horizontal(row, out, &k, r);
+    }
+    let clamp_row = |j: isize| j.clamp(0, h as isize - 1) as usize;
+    for (j, out) in buf.chunks_exact_mut(w).enumerate() {
+        out.fill(0.0);
+        for (t, &kv) in k.iter().enumerate() {
+            let jj = clamp_row(j as isize + t as isize - r);
+            let src = &tmp[jj * w..(jj + 1) * w];
+            for (o, &x) in out.iter_mut().zip(src) {
+                *o += kv * x;
             }
-            tmp[j * w + i] = a;
         }
     }
-    for j in 0..h {
-        for i in 0..w {
-            let mut a = 0.0;
-            for (t, kv) in k.iter().enumerate() {
-                let jj = (j as isize + t as isize - r).clamp(0, h as isize - 1) as usize;
-                a += kv * tmp[jj * w + i];
-            }
-            buf[j * w + i] = a;
+}
+
+/// One row of the horizontal pass: clamped at the ends, direct in the interior.
+fn horizontal(row: &[f32], out: &mut [f32], k: &[f32], r: isize) {
+    let w = row.len() as isize;
+    let clamped = |i: isize| {
+        let mut a = 0.0;
+        for (t, kv) in k.iter().enumerate() {
+            let ii = (i + t as isize - r).clamp(0, w - 1) as usize;
+            a += kv * row[ii];
         }
+        a
+    };
+    let (lo, hi) = (r.min(w), (w - r).max(r.min(w)));
+    for i in 0..lo {
+        out[i as usize] = clamped(i);
+    }
+    let n = k.len();
+    for (o, win) in out[lo as usize..hi as usize].iter_mut().zip(row.windows(n)) {
+        let mut a = 0.0;
+        for (kv, x) in k.iter().zip(win) {
+            a += kv * x;
+        }
+        *o = a;
+    }
+    for i in hi..w {
+        out[i as usize] = clamped(i);
     }
 }
 
@@ -429,7 +739,7 @@ pub(crate) fn to_gray(
             if noise_sigma > 0.0 {
                 g += noise_sigma * gauss(rng);
             }
-            g.round().clamp(0.0, 255.0) as u8
+            round_to_u8(g)
         })
         .collect();
     GrayImage::from_raw(w as u32, h as u32, data)
@@ -455,7 +765,7 @@ pub(crate) fn render_image(
 mod tests {
     use super::*;
     use crate::experiment::visible_edges;
-    use crate::rng::{Stream, rng_for};
+    use crate::rng::{Stream, gauss, rng_for};
     use crate::scenario::Scenario;
     use crate::trajectory;
 
@@ -503,7 +813,7 @@ mod tests {
     /// Measures the edge positions (sub-pixel, from the area under the step) at row `v`;
     /// returns (predicted, measured) pairs for the clean, isolated edges.
     fn measure(s: &Setup, spec: &RenderSpec, half: i64) -> Vec<(f64, f64)> {
-        let shader = Shader::new(spec, s.world.wall_height);
+        let shader = Shader::new(spec, &s.world);
         let (w, h) = s.cam.size();
         let (w, h) = (w as usize, h as usize);
         let v = 255usize;
@@ -572,11 +882,110 @@ mod tests {
         }
     }
 
+    /// The direct formula of the separable blur (each tap clamped), for comparison.
+    fn blur_direct(buf: &mut [f32], w: usize, h: usize, sigma: f64) {
+        let k = gaussian_kernel(sigma);
+        let r = (k.len() / 2) as isize;
+        let mut tmp = vec![0.0f32; w * h];
+        for j in 0..h {
+            for i in 0..w {
+                let mut a = 0.0;
+                for (t, kv) in k.iter().enumerate() {
+                    let ii = (i as isize + t as isize - r).clamp(0, w as isize - 1) as usize;
+                    a += kv * buf[j * w + ii];
+                }
+                tmp[j * w + i] = a;
+            }
+        }
+        for j in 0..h {
+            for i in 0..w {
+                let mut a = 0.0;
+                for (t, kv) in k.iter().enumerate() {
+                    let jj = (j as isize + t as isize - r).clamp(0, h as isize - 1) as usize;
+                    a += kv * tmp[jj * w + i];
+                }
+                buf[j * w + i] = a;
+            }
+        }
+    }
+
+    #[test]
+    fn blur_is_bit_identical_to_the_direct_formula() {
+        let mut rng = rng_for(3, Stream::Camera, 0);
+        for (w, h, sigma) in [
+            (37, 23, 0.7),
+            (5, 4, 0.7),
+            (3, 9, 1.5),
+            (64, 2, 2.0),
+            (1, 1, 0.7),
+        ] {
+            let src: Vec<f32> = (0..w * h).map(|_| gauss(&mut rng) as f32).collect();
+            let (mut a, mut b) = (src.clone(), src);
+            blur(&mut a, w, h, sigma);
+            blur_direct(&mut b, w, h, sigma);
+            assert!(
+                a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{w}×{h}, σ {sigma}"
+            );
+        }
+    }
+
+    #[test]
+    fn cached_texture_is_bit_identical_to_the_hashed_one() {
+        let s = setup();
+        let shader = Shader::new(&s.sc.render, &s.world);
+        let mut rng = rng_for(4, Stream::Camera, 1);
+        let [x0, y0, x1, y1] = s.world.bounds;
+        use rand::Rng;
+        for _ in 0..20_000 {
+            // Inside the surfaces and (a margin) outside their lattices.
+            let x = rng.random_range(x0 - 3.0..x1 + 3.0);
+            let y = rng.random_range(y0 - 3.0..y1 + 3.0);
+            assert_eq!(
+                shader.floor.at(x, y).to_bits(),
+                texture(x, y, 0xF100).to_bits()
+            );
+            assert_eq!(
+                shader.ceiling.at(x, y).to_bits(),
+                texture(x, y, 0xCE11).to_bits()
+            );
+            let id = rng.random_range(0..s.world.walls.len());
+            let (sx, z) = (rng.random_range(-1.0..12.0), rng.random_range(-0.5..3.5));
+            assert_eq!(
+                shader.walls[id].2.at(sx, z).to_bits(),
+                texture(sx, z, id as u64 + 1).to_bits()
+            );
+        }
+    }
+
+    #[test]
+    #[allow(clippy::float_cmp)] // exact equality is what is tested
+    fn inline_floor_and_rounding_equal_the_library_ones() {
+        let mut rng = rng_for(9, Stream::Camera, 2);
+        use rand::Rng;
+        let special = [
+            0.0, -0.0, 0.5, -0.5, 1.5, 2.5, 254.5, 255.0, 255.5, -3.0, 1e300, -1e300,
+        ];
+        let random = (0..100_000).map(|k| match k % 3 {
+            0 => rng.random_range(-300.0..300.0),
+            1 => rng.random_range(-1e6..1e6),
+            _ => (rng.random_range(-600i32..600) as f64) * 0.5,
+        });
+        for v in special.into_iter().chain(random) {
+            assert_eq!(floor(v), v.floor(), "{v}");
+            assert_eq!(round_to_u8(v), v.round().clamp(0.0, 255.0) as u8, "{v}");
+        }
+        assert_eq!(
+            round_to_u8(f64::NAN),
+            f64::NAN.round().clamp(0.0, 255.0) as u8
+        );
+    }
+
     #[test]
     fn image_noise_has_the_configured_sigma() {
         let s = setup();
         let spec = s.sc.render.clone();
-        let shader = Shader::new(&spec, s.world.wall_height);
+        let shader = Shader::new(&spec, &s.world);
         let (w, h) = s.cam.size();
         let (w, h) = (w as usize, h as usize);
         let mut buf = render_intensity(&s.world, &shader, &s.cam, &s.tables, &s.truths[1]);

@@ -78,3 +78,32 @@ fn laser_only_dataset_has_no_cameras() {
     assert!(ds.manifest.laser.is_some());
     Dataset::load(dir.path()).unwrap();
 }
+
+#[test]
+fn rendering_one_camera_gives_that_cameras_images_of_the_full_simulation() {
+    let sc = common::small_lab(2);
+    let opts = SimOptions {
+        laser: true,
+        images: true,
+        calibration: false,
+    };
+    let full = simulate_with(&sc, 21, &opts).unwrap();
+    let n_cam = full.cameras.len();
+    assert!(n_cam >= 2);
+    let c = n_cam / 2;
+    let one = cps_sim::simulate_cameras(&sc, 21, &opts, Some(&[c])).unwrap();
+    assert_eq!(one.images.len(), full.images.len());
+    for (a, b) in one.images.iter().zip(&full.images) {
+        for (k, (x, y)) in a.iter().zip(b).enumerate() {
+            if k == c {
+                assert_eq!(x.as_raw(), y.as_raw());
+            } else {
+                assert_eq!((x.width(), x.height()), (0, 0));
+            }
+        }
+    }
+    assert_eq!(one.scans.len(), full.scans.len());
+    for (a, b) in one.scans.iter().zip(&full.scans) {
+        assert_eq!(a.ranges, b.ranges);
+    }
+}

@@ -40,13 +40,19 @@
 
 use std::path::Path;
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::eval::{Innovation, chi2_mean_bounds, evaluate};
 use crate::experiments::{laser_ekf, monocular_eif};
 use crate::io::{OutputError, write_atomic, write_json};
 use crate::plot::{Panel, PanelsFigure, Rgb, Series, render_panels};
+
+mod accumulate;
+pub mod part;
+pub mod study;
+pub mod sweep;
+
+pub use accumulate::{Accumulator, Outcome, RunSteps, StepSample};
+pub use study::{Configuration, RunRecord, Shard, StudyFold, StudySpec, execute, run_study};
 
 /// What can go wrong in the study.
 #[derive(Debug, thiserror::Error)]
@@ -70,6 +76,15 @@ pub enum MonteCarloError {
         /// What went wrong.
         message: String,
     },
+    /// A record was folded out of item order (a bug, or a part that lies about its items).
+    #[error("item {item} out of order")]
+    OutOfOrder {
+        /// The item.
+        item: usize,
+    },
+    /// A partial result (shard) cannot be used: damaged, of another study, or missing.
+    #[error(transparent)]
+    Part(#[from] part::PartError),
 }
 
 /// Per-step statistics of one experiment over the runs.
@@ -187,292 +202,23 @@ pub struct MonteCarloReport {
     pub laser_ekf: ExperimentConsistency,
     /// The monocular EIF's consistency (`None` with `laser_only`).
     pub monocular_eif: Option<ExperimentConsistency>,
+    /// Set when the report merges only some of the study's shards (`cps montecarlo merge
+    /// --partial`); absent for a complete study.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialNote>,
 }
 
-/// One step of one run.
-#[derive(Debug, Clone, Copy)]
-struct StepSample {
-    step: usize,
-    nees: Option<f64>,
-    /// Position error and σ (m), heading error and σ (rad).
-    e_pos: f64,
-    s_pos: f64,
-    e_hdg: f64,
-    s_hdg: f64,
-    innovation: Option<Innovation>,
-}
-
-/// Per-step samples of one run.
-type RunSteps = Vec<StepSample>;
-
-/// The samples of a run from its estimates and, per step index, its update's innovation.
-fn run_steps(
-    est: &[crate::eval::StepEstimate],
-    innovations: &std::collections::BTreeMap<usize, Innovation>,
-) -> RunSteps {
-    evaluate(est)
-        .map(|ev| {
-            ev.steps
-                .iter()
-                .map(|s| StepSample {
-                    step: s.step,
-                    nees: s.nees,
-                    e_pos: s.error[0].hypot(s.error[1]),
-                    s_pos: s.sigma[0].hypot(s.sigma[1]),
-                    e_hdg: s.error[2].abs(),
-                    s_hdg: s.sigma[2],
-                    innovation: innovations.get(&s.step).copied(),
-                })
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
-fn laser_innovations(
-    r: &laser_ekf::LaserEkfResult,
-) -> std::collections::BTreeMap<usize, Innovation> {
-    r.steps
-        .iter()
-        .filter_map(|s| s.innovation.map(|i| (s.step, i)))
-        .collect()
-}
-
-fn monocular_innovations(
-    r: &monocular_eif::MonocularEifResult,
-) -> std::collections::BTreeMap<usize, Innovation> {
-    r.steps
-        .iter()
-        .filter_map(|s| s.innovation.map(|i| (s.step, i)))
-        .collect()
-}
-
-/// One experiment's outcome on one run: its steps, or why it failed.
-type Outcome = Result<RunSteps, String>;
-
-/// Runs one seed. A failing experiment is that run's failure (recorded in the report); a
-/// failing simulation or temporary directory is an error of the whole study.
-fn one_run(
-    scenario: &cps_sim::Scenario,
-    seed: u64,
-    laser_only: bool,
-    opts: &StudyOptions,
-) -> Result<(Outcome, Option<Outcome>), MonteCarloError> {
-    let sim_err = |e: cps_sim::SimError| MonteCarloError::Simulation {
-        seed,
-        message: e.to_string(),
-    };
-    let laser = |ds: &cps_dataset::Dataset| -> Outcome {
-        laser_ekf::run(ds, &opts.laser)
-            .map(|l| run_steps(&l.estimates, &laser_innovations(&l)))
-            .map_err(|e| e.to_string())
-    };
-    if laser_only {
-        let exp = cps_sim::simulate_laser_only(scenario, seed).map_err(sim_err)?;
-        let ds = cps_sim::to_dataset(&exp);
-        return Ok((laser(&ds), None));
-    }
-    let exp = cps_sim::simulate(scenario, seed).map_err(sim_err)?;
-    let tmp = TempDir::new(seed).map_err(|e| MonteCarloError::TempDir {
-        seed,
-        message: e.to_string(),
-    })?;
-    let ds = cps_sim::write_dataset(&exp, tmp.path()).map_err(sim_err)?;
-    let m = monocular_eif::run(&ds, tmp.path(), &opts.monocular)
-        .map(|m| run_steps(&m.estimates, &monocular_innovations(&m)))
-        .map_err(|e| e.to_string());
-    Ok((laser(&ds), Some(m)))
-}
-
-/// A run's dataset directory, removed when dropped (`tempfile` is only a dev-dependency of
-/// this package, and this is all that is needed).
-struct TempDir(std::path::PathBuf);
-
-impl TempDir {
-    fn new(seed: u64) -> std::io::Result<TempDir> {
-        use std::sync::atomic::{AtomicU64, Ordering};
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let p =
-            std::env::temp_dir().join(format!("cps-montecarlo-{}-{seed}-{n}", std::process::id()));
-        std::fs::create_dir_all(&p)?;
-        Ok(TempDir(p))
-    }
-    fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn consistency(experiment: &str, outcomes: &[(u64, &Outcome)]) -> ExperimentConsistency {
-    let runs: Vec<&RunSteps> = outcomes
-        .iter()
-        .filter_map(|(_, o)| o.as_ref().ok())
-        .collect();
-    let failed_runs: Vec<RunFailure> = outcomes
-        .iter()
-        .filter_map(|(seed, o)| {
-            o.as_ref().err().map(|m| RunFailure {
-                seed: *seed,
-                message: m.clone(),
-            })
-        })
-        .collect();
-    use std::collections::BTreeMap;
-    // step → (Σ nees, n nees, Σ e², Σ σ, Σ eφ², Σ σφ, n, Σ nis, Σ dof, n nis)
-    let mut acc: BTreeMap<usize, [f64; 10]> = BTreeMap::new();
-    let mut all = (0.0, 0usize);
-    let mut all_nis = (0.0, 0usize);
-    let mut run_mean_nees = Vec::with_capacity(runs.len());
-    let mut run_sums: Vec<(f64, usize)> = Vec::with_capacity(runs.len());
-    let mut run_rms_position = Vec::with_capacity(runs.len());
-    let mut run_nis_per_dof = Vec::with_capacity(runs.len());
-    let mut runs_above_bound = 0;
-    let mut runs_diverged = 0;
-    for r in &runs {
-        let (mut s, mut n, mut sp) = (0.0, 0usize, 0.0);
-        let (mut sn, mut sd) = (0.0, 0usize);
-        for x in r.iter() {
-            let a = acc.entry(x.step).or_insert([0.0; 10]);
-            if let Some(v) = x.nees {
-                a[0] += v;
-                a[1] += 1.0;
-                s += v;
-                n += 1;
-            }
-            a[2] += x.e_pos * x.e_pos;
-            a[3] += x.s_pos;
-            a[4] += x.e_hdg * x.e_hdg;
-            a[5] += x.s_hdg;
-            a[6] += 1.0;
-            sp += x.e_pos * x.e_pos;
-            if let Some(i) = x.innovation.filter(|i| i.dof > 0 && i.nis.is_finite()) {
-                a[7] += i.nis;
-                a[8] += i.dof as f64;
-                a[9] += 1.0;
-                sn += i.nis;
-                sd += i.dof;
-            }
-        }
-        all.0 += s;
-        all.1 += n;
-        all_nis.0 += sn;
-        all_nis.1 += sd;
-        let mean = if n > 0 { s / n as f64 } else { f64::NAN };
-        if n > 0 && mean > chi2_mean_bounds(3, n, 0.95).1 {
-            runs_above_bound += 1;
-        }
-        run_mean_nees.push(mean);
-        run_sums.push((s, n));
-        let rms = if r.is_empty() {
-            f64::NAN
-        } else {
-            (sp / r.len() as f64).sqrt()
-        };
-        if rms > DIVERGED_RMS {
-            runs_diverged += 1;
-        }
-        run_rms_position.push(rms);
-        run_nis_per_dof.push(if sd > 0 { sn / sd as f64 } else { f64::NAN });
-    }
-    let steps: Vec<StepConsistency> = acc
-        .into_iter()
-        .map(|(step, a)| {
-            let n = a[1] as usize;
-            StepConsistency {
-                step,
-                runs: n,
-                anees: if n > 0 { a[0] / a[1] } else { f64::NAN },
-                bounds: chi2_mean_bounds(3, n.max(1), 0.95),
-                rms_position: (a[2] / a[6]).sqrt(),
-                mean_sigma_position: a[3] / a[6],
-                rms_heading: (a[4] / a[6]).sqrt(),
-                mean_sigma_heading: a[5] / a[6],
-                nis_runs: a[9] as usize,
-                nis_dof: a[8] as usize,
-                nis_per_dof: if a[8] > 0.0 { a[7] / a[8] } else { f64::NAN },
-                nis_bounds: nis_bounds(a[8] as usize),
-            }
-        })
-        .collect();
-    let k = steps.len().max(1) as f64;
-    let share =
-        |f: &dyn Fn(&StepConsistency) -> bool| steps.iter().filter(|s| f(s)).count() as f64 / k;
-    let steps_inside = share(&|s| s.anees >= s.bounds.0 && s.anees <= s.bounds.1);
-    let steps_above = share(&|s| s.anees > s.bounds.1);
-    let steps_below = share(&|s| s.anees < s.bounds.0);
-    let with_nis = steps.iter().filter(|s| s.nis_dof > 0).count().max(1) as f64;
-    let nis_share = |f: &dyn Fn(&StepConsistency) -> bool| {
-        steps.iter().filter(|s| s.nis_dof > 0 && f(s)).count() as f64 / with_nis
-    };
-    let nis_steps_inside =
-        nis_share(&|s| s.nis_per_dof >= s.nis_bounds.0 && s.nis_per_dof <= s.nis_bounds.1);
-    let nis_steps_above = nis_share(&|s| s.nis_per_dof > s.nis_bounds.1);
-    let nis_steps_below = nis_share(&|s| s.nis_per_dof < s.nis_bounds.0);
-    ExperimentConsistency {
-        experiment: experiment.into(),
-        runs: runs.len(),
-        anees: if all.1 > 0 {
-            all.0 / all.1 as f64
-        } else {
-            f64::NAN
-        },
-        anees_bounds: chi2_mean_bounds(3, all.1.max(1), 0.95),
-        anees_run_interval: run_interval(&run_sums),
-        steps,
-        steps_inside,
-        steps_above,
-        steps_below,
-        run_mean_nees,
-        run_rms_position,
-        anis: if all_nis.1 > 0 {
-            all_nis.0 / all_nis.1 as f64
-        } else {
-            f64::NAN
-        },
-        anis_bounds: nis_bounds(all_nis.1),
-        nis_dof: all_nis.1,
-        nis_steps_inside,
-        nis_steps_above,
-        nis_steps_below,
-        run_nis_per_dof,
-        runs_above_bound,
-        runs_diverged,
-        failed_runs,
-    }
-}
-
-/// The 95 % interval of the ratio `Σ s_r / Σ n_r` from the spread of the runs' `(s_r, n_r)`
-/// (the ratio estimator's standard error with the `R/(R−1)` correction; NaN for fewer than
-/// two runs).
-fn run_interval(runs: &[(f64, usize)]) -> (f64, f64) {
-    let r = runs.iter().filter(|x| x.1 > 0).count();
-    let (s, n) = runs
-        .iter()
-        .fold((0.0, 0usize), |(a, b), x| (a + x.0, b + x.1));
-    if r < 2 || n == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    let mean = s / n as f64;
-    let ss: f64 = runs
-        .iter()
-        .filter(|x| x.1 > 0)
-        .map(|&(sr, nr)| (sr - mean * nr as f64).powi(2))
-        .sum();
-    let se = (ss * r as f64 / (r as f64 - 1.0)).sqrt() / n as f64;
-    (mean - 1.96 * se, mean + 1.96 * se)
-}
-
-/// The 95 % interval of `Σ NIS / Σ dof` for `dof` pooled degrees of freedom (NaN for 0).
-fn nis_bounds(dof: usize) -> (f64, f64) {
-    if dof == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    chi2_mean_bounds(1, dof, 0.95)
+/// Which part of a study a partial report describes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PartialNote {
+    /// The shards merged (1-based).
+    pub shards_merged: Vec<usize>,
+    /// The number of shards of the study.
+    pub shards: usize,
+    /// The runs the complete study has in this configuration.
+    pub runs_planned: usize,
+    /// The seeds merged, as inclusive ranges.
+    pub seeds: Vec<(u64, u64)>,
 }
 
 /// The options of both experiments in a study (each experiment's defaults by default).
@@ -516,29 +262,11 @@ pub fn run_with(
     laser_only: bool,
     opts: &StudyOptions,
 ) -> Result<MonteCarloReport, MonteCarloError> {
-    if runs == 0 {
-        return Err(MonteCarloError::NoRuns);
-    }
-    let results: Vec<(Outcome, Option<Outcome>)> = (0..runs as u64)
-        .into_par_iter()
-        .map(|i| one_run(scenario, first_seed.wrapping_add(i), laser_only, opts))
-        .collect::<Result<_, _>>()?;
-    let seeds = (0..runs as u64).map(|i| first_seed.wrapping_add(i));
-    let laser: Vec<(u64, &Outcome)> = seeds.clone().zip(results.iter().map(|r| &r.0)).collect();
-    let mono: Vec<(u64, &Outcome)> = seeds
-        .zip(results.iter())
-        .filter_map(|(s, r)| r.1.as_ref().map(|o| (s, o)))
-        .collect();
-    Ok(MonteCarloReport {
-        scenario: scenario.name.clone(),
-        runs,
-        first_seed,
-        laser_only,
-        laser_options: opts.laser.clone(),
-        monocular_options: (!laser_only).then(|| opts.monocular.clone()),
-        laser_ekf: consistency("laser_ekf", &laser),
-        monocular_eif: (!laser_only).then(|| consistency("monocular_eif", &mono)),
-    })
+    let spec = StudySpec::single(runs, first_seed, laser_only, opts.clone());
+    run_study(scenario, &spec, &|| {})?
+        .into_iter()
+        .next()
+        .ok_or(MonteCarloError::NoRuns)
 }
 
 fn figure(report: &MonteCarloReport) -> PanelsFigure {
@@ -602,8 +330,14 @@ fn figure(report: &MonteCarloReport) -> PanelsFigure {
     }
     PanelsFigure {
         title: format!(
-            "Monte Carlo consistency, {} runs of {}",
-            report.runs, report.scenario
+            "Monte Carlo consistency, {} runs of {}{}",
+            report.runs,
+            report.scenario,
+            if report.partial.is_some() {
+                " (PARTIAL)"
+            } else {
+                ""
+            }
         ),
         x_label: "step".into(),
         panels,
@@ -641,14 +375,34 @@ fn option_changes(
 pub fn markdown(report: &MonteCarloReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "## Monte Carlo consistency\n\n{} runs of `{}` (seeds {}…{}).\n",
-        report.runs,
-        report.scenario,
-        report.first_seed,
-        report.first_seed.wrapping_add(report.runs as u64 - 1)
-    );
+    match &report.partial {
+        None => {
+            let _ = writeln!(
+                s,
+                "## Monte Carlo consistency\n\n{} runs of `{}` (seeds {}…{}).\n",
+                report.runs,
+                report.scenario,
+                report.first_seed,
+                report
+                    .first_seed
+                    .wrapping_add((report.runs as u64).saturating_sub(1))
+            );
+        }
+        Some(p) => {
+            let shards: Vec<String> = p.shards_merged.iter().map(usize::to_string).collect();
+            let seeds: Vec<String> = p.seeds.iter().map(|(a, b)| format!("{a}…{b}")).collect();
+            let _ = writeln!(
+                s,
+                "## Monte Carlo consistency (PARTIAL)\n\n**Partial result**: shards {} of {} merged, {} of the {} planned runs of `{}` (seeds {}); the statistics describe only these runs.\n",
+                shards.join(", "),
+                p.shards,
+                report.runs,
+                p.runs_planned,
+                report.scenario,
+                seeds.join(", ")
+            );
+        }
+    }
     let mut changed = Vec::new();
     if let (Ok(a), Ok(b)) = (
         serde_json::to_value(&report.laser_options),
@@ -763,7 +517,10 @@ pub fn write(out: &Path, report: &MonteCarloReport) -> Result<(), OutputError> {
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::accumulate::{consistency, nis_bounds};
+    use super::study::TempDir;
     use super::*;
+    use crate::eval::{Innovation, evaluate};
 
     #[test]
     fn nis_bounds_bracket_one() {
