@@ -12,6 +12,8 @@ mod realdata_laser;
 
 mod realdata_mrclam;
 
+mod vision_cli;
+
 #[test]
 fn crates_link() {
     let x = cps::spmodel::Location::new(1.0, 2.0, 0.5);

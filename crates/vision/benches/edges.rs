@@ -1,5 +1,6 @@
 //! Vertical-edge detection speed: one 640 × 480 image single-threaded (rendered indoor
-//! scene and the York image), and a trinocular set of three in parallel (rayon).
+//! scenes — clean, and with heavy sensor noise of σ = 4 and 6 grey levels — and the real
+//! images of `data/images`), and a trinocular set of three in parallel (rayon).
 //!
 //! `cargo bench -p cps-vision --bench edges -- --warm-up-time 1 --measurement-time 3`
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
@@ -28,6 +29,39 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("edges/york_640x480", |b| {
         b.iter(|| det.detect(black_box(&york), None).unwrap())
+    });
+    for sigma in [4.0, 6.0] {
+        let mut noisy = edges_render::random_scene(1, 640, 480);
+        noisy.noise = sigma;
+        let img = noisy.render();
+        c.bench_function(&format!("edges/noisy_sigma{sigma}_640x480"), |b| {
+            b.iter(|| det.detect(black_box(&img), None).unwrap())
+        });
+    }
+    let facades = {
+        let p = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../data/images/deeplsd_example_facades.jpg"
+        );
+        to_gray(&image::open(p).unwrap()).unwrap().into_owned()
+    };
+    c.bench_function("edges/facades_640x480", |b| {
+        b.iter(|| det.detect(black_box(&facades), None).unwrap())
+    });
+    let hypersim = {
+        let p = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../data/images/hypersim_ai_001_001_indoor.jpg"
+        );
+        to_gray(&image::open(p).unwrap()).unwrap().into_owned()
+    };
+    let mut auto = EdgeDetector::new(EdgeOptions {
+        vertical: cps_vision::edges::VerticalReference::Estimate,
+        ..EdgeOptions::default()
+    })
+    .unwrap();
+    c.bench_function("edges/hypersim_1024x768_auto_vertical", |b| {
+        b.iter(|| auto.detect(black_box(&hypersim), None).unwrap())
     });
     let set: Vec<_> = (10..13)
         .map(|s| edges_render::random_scene(s, 640, 480).render())

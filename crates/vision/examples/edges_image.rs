@@ -1,8 +1,8 @@
 //! Vertical edges of an image file: counts, timing, and an overlay PNG.
 //!
-//! `cargo run --release -p cps-vision --example edges_image -- <image|rendered> [out.png]
-//! [estimate] [low=<gl/px>] [high=<gl/px>]` (`rendered`: a seeded 640 × 480 indoor scene of
-//! the test renderer).
+//! `cargo run --release -p cps-vision --example edges_image -- <image|rendered|noisy=σ>
+//! [out.png] [estimate] [low=<gl/px>] [high=<gl/px>]` (`rendered`: a seeded 640 × 480 indoor
+//! scene of the test renderer; `noisy=σ`: the same with sensor noise of σ grey levels).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::Instant;
@@ -23,6 +23,10 @@ fn main() {
     });
     let gray = if path == "rendered" {
         edges_render::random_scene(1, 640, 480).render()
+    } else if let Some(sigma) = path.strip_prefix("noisy=") {
+        let mut s = edges_render::random_scene(1, 640, 480);
+        s.noise = sigma.parse().unwrap();
+        s.render()
     } else {
         let img = image::open(&path).expect("cannot read the image");
         to_gray(&img).unwrap().into_owned()

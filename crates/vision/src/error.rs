@@ -38,18 +38,18 @@ pub enum VisionError {
         max: f64,
     },
     /// A calibration point (world or image coordinate) is NaN or infinite.
-    #[error("non-finite calibration point at index {index} (view {view})")]
+    #[error("non-finite calibration point at index {index}{}", of_view(*.view))]
     NonFinitePoint {
-        /// Index of the view (0 for single-view data).
-        view: usize,
+        /// Index of the view (`None` for single-view data).
+        view: Option<usize>,
         /// Index of the point in its view.
         index: usize,
     },
     /// The world and image point lists of a view differ in length.
-    #[error("view {view}: {world} world points but {image} image points")]
+    #[error("{}{world} world points but {image} image points", view_prefix(*.view))]
     PointCountMismatch {
-        /// Index of the view.
-        view: usize,
+        /// Index of the view (`None` for single-view data).
+        view: Option<usize>,
         /// Number of world points.
         world: usize,
         /// Number of image points.
@@ -66,10 +66,10 @@ pub enum VisionError {
         got: usize,
     },
     /// Coplanar calibration was given a point off the `z_w = 0` plane.
-    #[error("coplanar calibration: point {index} of view {view} has z_w = {z} mm, not 0")]
+    #[error("coplanar calibration: point {index}{} has z_w = {z} mm, not 0", of_view(*.view))]
     NotCoplanar {
-        /// Index of the view.
-        view: usize,
+        /// Index of the view (`None` for single-view data).
+        view: Option<usize>,
         /// Index of the point.
         index: usize,
         /// Its `z_w` \[mm\].
@@ -146,6 +146,15 @@ pub enum VisionError {
         /// Why the detection failed.
         reason: String,
     },
+    /// Calibration from images with failed detections skipped: the target was found in
+    /// none of them.
+    #[error("the target was found in none of the {images} images; first: {reason}")]
+    TargetFoundNowhere {
+        /// Number of images given.
+        images: usize,
+        /// Why the detection failed in the first image.
+        reason: String,
+    },
     /// Too few observations (views, correspondences, edge sightings) for an estimate.
     #[error("{what}: {found} given, at least {needed} needed")]
     TooFewObservations {
@@ -214,4 +223,14 @@ pub enum VisionError {
     /// An error of the SPmodel layer (invalid covariance, …).
     #[error(transparent)]
     SpModel(#[from] cps_spmodel::SpError),
+}
+
+/// " of view v" for a view index, nothing for single-view data.
+fn of_view(view: Option<usize>) -> String {
+    view.map(|v| format!(" of view {v}")).unwrap_or_default()
+}
+
+/// "view v: " for a view index, nothing for single-view data.
+fn view_prefix(view: Option<usize>) -> String {
+    view.map(|v| format!("view {v}: ")).unwrap_or_default()
 }

@@ -69,3 +69,148 @@ fn opencv_chessboard_views() {
         assert!(cal.outlier_views.is_empty(), "{:?}", cal.outlier_views);
     }
 }
+
+fn opencv_views() -> Vec<CalibrationPoints> {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../data/calibration/opencv-chessboard/corners.golden.json"
+    ))
+    .unwrap();
+    let corners: Vec<Vec<[f64; 2]>> = serde_json::from_str(&text).unwrap();
+    let board: Vec<Point3<f64>> = (0..6)
+        .flat_map(|r| (0..9).map(move |c| Point3::new(25.0 * c as f64, 25.0 * r as f64, 0.0)))
+        .collect();
+    corners
+        .iter()
+        .map(|v| {
+            let image = v.iter().map(|p| Point2::new(p[0], p[1])).collect();
+            CalibrationPoints::new(board.clone(), image).unwrap()
+        })
+        .collect()
+}
+
+/// The report covers every view: the overall RMS and maximum against an independent
+/// recomputation (projection of every corner with each view's camera), per-view figures,
+/// the outlier rule, parameter σ and correlated pairs.
+#[test]
+fn report_covers_every_view() {
+    let views = opencv_views();
+    let sensor = SensorConstants::new(640.0, 640.0, 0.006, 0.006, 320.0, 240.0, 1.0).unwrap();
+    let cal = calibrate_planar_views(&sensor, &views, &MultiViewOptions::default()).unwrap();
+    let (mut sse, mut n, mut max) = (0.0, 0usize, 0.0f64);
+    for (k, (cam, view)) in cal.cameras.iter().zip(&views).enumerate() {
+        let mut vs = 0.0;
+        let mut vmax = 0.0f64;
+        for (p, q) in view.world.iter().zip(&view.image) {
+            let e = (cam.project(p).unwrap() - q).norm();
+            vs += e * e;
+            vmax = vmax.max(e);
+        }
+        let vrms = (vs / view.len() as f64).sqrt();
+        assert!((vrms - cal.views[k].rms_px).abs() < 1e-9, "view {k}");
+        assert!((vmax - cal.views[k].max_px).abs() < 1e-9, "view {k}");
+        assert_eq!(cal.views[k].points, 54);
+        sse += vs;
+        n += view.len();
+        max = max.max(vmax);
+    }
+    let rms = (sse / n as f64).sqrt();
+    assert!(
+        (cal.rms_px - rms).abs() <= 0.01 * rms,
+        "{} vs {rms}",
+        cal.rms_px
+    );
+    assert!((cal.report.distorted.rms - rms).abs() <= 0.01 * rms);
+    assert!((cal.max_px - max).abs() < 1e-9);
+    assert_eq!(cal.report.points.len(), 13 * 54);
+    // OpenCV's calibrateCamera on its own corners: 0.408 px (goal: within 10 % or lower)
+    assert!(cal.rms_px < 1.1 * 0.408, "RMS {}", cal.rms_px);
+    let rule = cal.outlier_rule;
+    assert!(rule.threshold_px > rule.median_px && rule.sigma_px > 0.0);
+    assert!(cal.views.iter().all(|v| !v.outlier));
+    // f and the Tz of the views are strongly correlated (the classic pair); every listed
+    // pair is at or above the threshold, strongest first
+    assert!(!cal.correlated.is_empty());
+    assert!(cal.correlated.iter().all(|p| p.rho.abs() >= 0.95));
+    assert!(
+        cal.correlated
+            .windows(2)
+            .all(|w| w[0].rho.abs() >= w[1].rho.abs())
+    );
+    println!(
+        "RMS {:.4} px (max {:.3}), rule {:?}, {} correlated pairs, first {:?}, starts {:?}",
+        cal.rms_px,
+        cal.max_px,
+        cal.outlier_rule,
+        cal.correlated.len(),
+        cal.correlated.first(),
+        cal.start_check
+    );
+}
+
+/// The Schur-complement solver gives the dense solver's results.
+#[test]
+fn schur_solver_matches_the_dense_one() {
+    use cps_vision::calib::MultiViewSolver;
+    let views = opencv_views();
+    let sensor = SensorConstants::new(640.0, 640.0, 0.006, 0.006, 320.0, 240.0, 1.0).unwrap();
+    for fit_sx in [false, true] {
+        let mut schur = MultiViewOptions::default();
+        schur.full.fit_sx = fit_sx;
+        let dense = MultiViewOptions {
+            solver: MultiViewSolver::Dense,
+            ..schur
+        };
+        let a = calibrate_planar_views(&sensor, &views, &schur).unwrap();
+        let b = calibrate_planar_views(&sensor, &views, &dense).unwrap();
+        let (ca, cb) = (&a.cameras[0], &b.cameras[0]);
+        let rel = |x: f64, y: f64| (x - y).abs() / y.abs().max(1e-12);
+        assert!(rel(ca.f, cb.f) < 1e-6, "f {} vs {}", ca.f, cb.f);
+        assert!(rel(ca.kappa1, cb.kappa1) < 1e-5, "kappa1");
+        assert!((ca.sensor.cx - cb.sensor.cx).abs() < 1e-4);
+        assert!((ca.sensor.cy - cb.sensor.cy).abs() < 1e-4);
+        assert!((ca.sensor.sx - cb.sensor.sx).abs() < 1e-8);
+        assert!(
+            rel(a.rms_px, b.rms_px) < 1e-8,
+            "{} vs {}",
+            a.rms_px,
+            b.rms_px
+        );
+        for (x, y) in a.cameras.iter().zip(&b.cameras) {
+            assert!((x.t - y.t).norm() < 1e-3);
+            assert!((x.r - y.r).norm() < 1e-7);
+        }
+        let (ua, ub) = (a.uncertainty.unwrap(), b.uncertainty.unwrap());
+        for (sa, sb) in ua.std.iter().zip(&ub.std) {
+            // The two solvers stop at slightly different iterates: σ agrees to ≈ 0.7 %.
+            assert!(rel(*sa, *sb) < 2e-2, "σ {sa} vs {sb}");
+        }
+    }
+}
+
+/// A wildly wrong given centre: Zhang's homography start does not use it, so the result is
+/// the one from the right centre, and the start check records both starts.
+#[test]
+fn a_bad_given_centre_does_not_change_the_result() {
+    let views = opencv_views();
+    let good = SensorConstants::new(640.0, 640.0, 0.006, 0.006, 320.0, 240.0, 1.0).unwrap();
+    let mut bad = good;
+    bad.cx = -5.0;
+    bad.cy = 600.0;
+    let a = calibrate_planar_views(&good, &views, &MultiViewOptions::default()).unwrap();
+    let b = calibrate_planar_views(&bad, &views, &MultiViewOptions::default()).unwrap();
+    println!("bad start: {:?}", b.start_check);
+    assert!((a.cameras[0].f - b.cameras[0].f).abs() < 1e-6 * a.cameras[0].f);
+    assert!((a.cameras[0].sensor.cy - b.cameras[0].sensor.cy).abs() < 1e-3);
+    assert!((a.rms_px - b.rms_px).abs() < 1e-6);
+    assert_eq!(b.start_check.starts.len(), 2);
+    assert!(b.start_check.starts.iter().any(|s| s.kept));
+    if b.start_check.depends_on_start {
+        assert!(
+            b.start_check
+                .warning()
+                .unwrap()
+                .contains("depends on its start")
+        );
+    }
+}

@@ -23,8 +23,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use cps_vision::calib::{
-    CalibrationPoints, ErrorReport, FullOptions, Method, ParameterUncertainty,
-    calibrate_noncoplanar_full, format_willson_camera, read_willson_points,
+    CalibrationPoints, CorrelatedPair, ErrorReport, FullOptions, Method, OutlierRule,
+    ParameterUncertainty, StartCheck, calibrate_noncoplanar_full, format_willson_camera,
+    read_willson_points,
 };
 use cps_vision::camera::{Camera, SensorConstants};
 use cps_vision::target::{
@@ -55,9 +56,11 @@ pub enum MethodArg {
 /// Options of `cps calibrate`.
 #[derive(Debug, clap::Args)]
 #[command(
+    allow_negative_numbers = true,
     after_help = "Examples:\n  cps calibrate --points cd.dat --out cal\n  \
     cps calibrate left*.jpg --chessboard 9x6 --square 25 --out cal\n  \
     cps calibrate --dataset data/cps-lab --out cal\n\
+    Negative values may follow their flag (`--cx -5` or `--cx=-5`).\n\
     Writes OUT/calibration.json and OUT/camera.json (see docs/outputs.md)."
 )]
 pub struct Args {
@@ -134,10 +137,25 @@ pub struct CameraOut {
     pub rpy: [f64; 3],
     /// Focal length in pixels (fx, fy).
     pub focal_px: [f64; 2],
-    /// Error statistics on the calibration points.
+    /// Error statistics on all the calibration points (image mode: every view's points).
     pub report: ErrorReport,
     /// Standard deviations of the estimated parameters, when available.
     pub uncertainty: Option<ParameterUncertainty>,
+    /// Parameter pairs with |ρ| ≥ 0.95, strongest first.
+    pub correlated: Vec<CorrelatedPair>,
+    /// Image mode: per view, the image, its points, RMS and largest error (px), the
+    /// outlier flag and the target's pose in the camera.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub views: Vec<ViewOut>,
+    /// Image mode: the outlier-view rule (median + k·σ̂ of the views' RMS errors).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outlier_rule: Option<OutlierRule>,
+    /// The starts of the nonlinear optimisation and whether the result depends on them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_check: Option<StartCheck>,
+    /// Warnings (also printed on stderr).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
     /// Number of calibration points.
     pub points: usize,
     /// Images used (image modes).
@@ -146,13 +164,32 @@ pub struct CameraOut {
     /// Images without a detected target (with `--skip-failed`): file and reason.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub rejected: Vec<(String, String)>,
-    /// Images whose RMS error is an outlier.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
+    /// Image mode: the images flagged by the outlier rule (always written, empty when
+    /// none).
     pub outlier_images: Vec<String>,
     /// Dataset mode: the manifest's camera model (the truth for simulated data) and the
     /// difference calibrated − manifest of f (mm), κ1 (1/mm²), Cx, Cy (px), T (mm).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub versus_manifest: Option<Versus>,
+}
+
+/// One view of an image-mode calibration.
+#[derive(Debug, Serialize)]
+pub struct ViewOut {
+    /// The image file.
+    pub image: String,
+    /// Number of target points detected.
+    pub points: usize,
+    /// RMS distorted image-plane error (px).
+    pub rms_px: f64,
+    /// Largest distorted image-plane error (px).
+    pub max_px: f64,
+    /// Flagged by the outlier rule.
+    pub outlier: bool,
+    /// Rotation target → camera (row-major).
+    pub r: [[f64; 3]; 3],
+    /// Translation target → camera (mm).
+    pub t: [f64; 3],
 }
 
 /// Calibrated minus manifest values (dataset mode).
@@ -231,6 +268,10 @@ fn camera_out(
     points: usize,
 ) -> CameraOut {
     let fp = camera.focal_length_pixels();
+    let correlated = uncertainty
+        .as_ref()
+        .map(|u| u.correlated_pairs(0.95))
+        .unwrap_or_default();
     CameraOut {
         name: name.to_owned(),
         method,
@@ -239,6 +280,11 @@ fn camera_out(
         camera,
         report,
         uncertainty,
+        correlated,
+        views: Vec::new(),
+        outlier_rule: None,
+        start_check: None,
+        warnings: Vec::new(),
         points,
         images: Vec::new(),
         rejected: Vec::new(),
@@ -266,19 +312,23 @@ fn from_points(a: &Args, path: &Path) -> Result<CalibrationOut, CliError> {
     };
     let cal =
         cps_vision::calib::calibrate(&sensor, &pts, method).map_err(|e| input_from(path, &e))?;
+    let mut c = camera_out(
+        "camera",
+        cal.method,
+        cal.camera,
+        cal.report,
+        cal.uncertainty,
+        pts.len(),
+    );
+    c.warnings
+        .extend(cal.start_check.as_ref().and_then(StartCheck::warning));
+    c.start_check = cal.start_check;
     Ok(CalibrationOut {
         format: "cps-calibration/1",
         mode: "points",
         source: path.display().to_string(),
         sensor,
-        cameras: vec![camera_out(
-            "camera",
-            cal.method,
-            cal.camera,
-            cal.report,
-            cal.uncertainty,
-            pts.len(),
-        )],
+        cameras: vec![c],
     })
 }
 
@@ -355,6 +405,15 @@ fn from_images(a: &Args) -> Result<CalibrationOut, CliError> {
         ..ImageCalibrationOptions::default()
     };
     let cal = cps_vision::target::calibrate(&images, &target, &sensor, &opts).map_err(|e| {
+        if let cps_vision::VisionError::TargetFoundNowhere { images, reason } = &e {
+            // no file is to blame: say so, with the first file's reason
+            let why = reason.split_once(": ").map_or(reason.as_str(), |(_, r)| r);
+            return bad_arg(format!(
+                "--skip-failed: the target was found in none of the {images} images \
+                 (first, {}: {why})",
+                a.images[0].display()
+            ));
+        }
         // the library names the image by its index: name the file instead
         let msg = crate::cli::one_line(&e);
         let file = (0..a.images.len())
@@ -368,15 +427,33 @@ fn from_images(a: &Args) -> Result<CalibrationOut, CliError> {
     let mv = cal.calibration;
     let camera = mv.cameras[0].clone();
     let points: usize = cal.detections.iter().map(|d| d.image_points.len()).sum();
-    let report = mv.reports[0].clone();
     let mut c = camera_out(
         "camera",
         Method::MultiView,
         camera,
-        report,
+        mv.report,
         mv.uncertainty,
         points,
     );
+    c.correlated = mv.correlated;
+    c.views = cal
+        .used
+        .iter()
+        .zip(&mv.views)
+        .zip(&mv.cameras)
+        .map(|((k, v), cam)| ViewOut {
+            image: name(k),
+            points: v.points,
+            rms_px: v.rms_px,
+            max_px: v.max_px,
+            outlier: v.outlier,
+            r: [0, 1, 2].map(|i| [0, 1, 2].map(|j| cam.r[(i, j)])),
+            t: [cam.t.x, cam.t.y, cam.t.z],
+        })
+        .collect();
+    c.outlier_rule = Some(mv.outlier_rule);
+    c.warnings.extend(mv.start_check.warning());
+    c.start_check = Some(mv.start_check);
     c.images = cal.used.iter().map(name).collect();
     c.rejected = cal
         .rejected
@@ -503,6 +580,9 @@ fn from_dataset(dir: &Path) -> Result<CalibrationOut, CliError> {
             cal.uncertainty,
             n,
         );
+        out.warnings
+            .extend(cal.start_check.as_ref().and_then(StartCheck::warning));
+        out.start_check = cal.start_check;
         out.images = used;
         out.versus_manifest = Some(versus);
         cameras.push(out);
@@ -514,6 +594,87 @@ fn from_dataset(dir: &Path) -> Result<CalibrationOut, CliError> {
         sensor: first_sensor.unwrap_or_default(),
         cameras,
     })
+}
+
+/// Prints a camera's per-view figures, outlier rule, intrinsic σ, strongly correlated
+/// pairs and warnings (stdout; warnings on stderr).
+fn print_details(c: &CameraOut) {
+    let tag = if c.name == "camera" {
+        String::new()
+    } else {
+        format!("{}: ", c.name)
+    };
+    if !c.views.is_empty() {
+        let rows: Vec<Vec<String>> = c
+            .views
+            .iter()
+            .map(|v| {
+                vec![
+                    v.image.clone(),
+                    v.points.to_string(),
+                    format!("{:.4}", v.rms_px),
+                    format!("{:.4}", v.max_px),
+                    if v.outlier { "OUTLIER" } else { "" }.to_owned(),
+                ]
+            })
+            .collect();
+        print!(
+            "{}",
+            table(&["view", "points", "RMS px", "max px", "outlier"], &rows)
+        );
+    }
+    if let Some(r) = &c.outlier_rule {
+        println!(
+            "{tag}overall RMS {:.4} px over {} points; outlier views: RMS > median {:.4} + {} × σ̂ {:.4} = {:.4} px (σ̂ = max(1.4826·MAD, 0.1·median)): {}",
+            c.report.distorted.rms,
+            c.points,
+            r.median_px,
+            r.k,
+            r.sigma_px,
+            r.threshold_px,
+            if c.views.iter().any(|v| v.outlier) {
+                c.views
+                    .iter()
+                    .filter(|v| v.outlier)
+                    .map(|v| v.image.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            } else {
+                "none".to_owned()
+            }
+        );
+    }
+    if let Some(u) = &c.uncertainty {
+        let intrinsic = |n: &str| !n.contains(['[', 'R', 'T']);
+        let sig: Vec<String> = u
+            .names
+            .iter()
+            .zip(u.values.iter().zip(&u.std))
+            .filter(|(n, _)| intrinsic(n))
+            .map(|(n, (v, s))| format!("{n} {v:.6e} ± {s:.2e}"))
+            .collect();
+        println!("{tag}σ: {}", sig.join(", "));
+        let shown: Vec<String> = c
+            .correlated
+            .iter()
+            .filter(|p| intrinsic(&p.a) || intrinsic(&p.b))
+            .take(8)
+            .map(|p| format!("{}~{} {:+.3}", p.a, p.b, p.rho))
+            .collect();
+        println!(
+            "{tag}strongly correlated (|ρ| ≥ 0.95): {} pairs{}{}",
+            c.correlated.len(),
+            if shown.is_empty() {
+                ""
+            } else {
+                "; with an intrinsic: "
+            },
+            shown.join(", ")
+        );
+    }
+    for w in &c.warnings {
+        eprintln!("warning: {tag}{w}");
+    }
 }
 
 /// Runs `cps calibrate`.
@@ -562,6 +723,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 format!("{:.3e}", c.camera.kappa1),
                 format!("{:.2}/{:.2}", c.camera.sensor.cx, c.camera.sensor.cy),
                 format!("{:.4}", c.report.distorted.rms),
+                format!("{:.4}", c.report.distorted.max),
                 format!("{:.4}", c.report.object_space.rms),
             ]
         })
@@ -577,11 +739,15 @@ pub fn run(args: &Args) -> Result<(), CliError> {
                 "κ1 1/mm²",
                 "Cx/Cy px",
                 "RMS px",
+                "max px",
                 "obj mm"
             ],
             &rows
         )
     );
+    for c in &out.cameras {
+        print_details(c);
+    }
     println!(
         "wrote {} in {:.2} s",
         path.display(),

@@ -12,7 +12,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use cps_vision::camera::Camera;
-use cps_vision::edges::{EdgeDetector, EdgeOptions, VerticalEdge, edge_ray, to_gray};
+use cps_vision::edges::{
+    EdgeDetector, EdgeOptions, VerticalEdge, VerticalReference, edge_ray, edge_ray_tilted, to_gray,
+    vertical_vanishing_point,
+};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -24,7 +27,9 @@ use crate::cli::CliError;
 #[command(
     after_help = "Writes OUT/edges.json (see docs/outputs.md): per image its vertical \
                         edges (pixel columns, endpoints, σ) and, with --camera, their rays \
-                        in the camera's planar frame (rad)."
+                        in the camera's planar frame (rad).\n\
+                        The default --vertical level assumes a level camera (no tilt, no \
+                        roll); use --vertical auto for tilted or rolled cameras."
 )]
 pub struct Args {
     /// Image files (PNG, JPEG, PNM, TIFF; colour is converted to grey).
@@ -38,6 +43,23 @@ pub struct Args {
     /// Minimum edge length (px); default: the detector's.
     #[arg(long, value_name = "PX")]
     pub min_length: Option<f64>,
+    /// What vertical looks like in the image. `level` (default) ASSUMES A LEVEL CAMERA
+    /// (optical axis horizontal, no roll): world verticals are image columns, and lines
+    /// leaning more than 2° are dropped (a warning says when many are). `auto`: the
+    /// vertical vanishing point is estimated from the image's near-vertical lines (within
+    /// 20° of the columns; exhaustive two-line search) and edges are taken along it, for
+    /// tilted or rolled cameras. `camera`: the vanishing point of the --camera model's
+    /// rotation with its world z axis up (a camera calibrated in a z-up frame, e.g. by
+    /// `cps calibrate --dataset`). `U,V,W`: a known vanishing point, homogeneous
+    /// undistorted pixels (`0,1,0` is level). With a camera and any mode but `level`, rays
+    /// are bearings of the vertical planes in the levelled camera frame.
+    #[arg(
+        long,
+        value_name = "level|auto|camera|U,V,W",
+        default_value = "level",
+        allow_hyphen_values = true
+    )]
+    pub vertical: String,
     /// Output directory (created if needed).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -72,6 +94,11 @@ pub struct ImageOut {
     pub width: u32,
     /// Height (px).
     pub height: u32,
+    /// The vertical vanishing point used (homogeneous undistorted px; `null` for `level`).
+    pub vanishing_point: Option<[f64; 3]>,
+    /// Near-vertical lines (within 20° of the columns) dropped for missing the vertical
+    /// by more than 2°.
+    pub leaning_lines: usize,
     /// Edges, sorted by column.
     pub edges: Vec<EdgeOut>,
 }
@@ -85,6 +112,11 @@ pub struct EdgesOut {
     pub camera: Option<String>,
     /// Whether edge points were undistorted (a camera was given).
     pub undistorted: bool,
+    /// The `--vertical` mode: `level`, `auto`, `camera` or the given `U,V,W`.
+    pub vertical: String,
+    /// Warnings (also printed on stderr).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
     /// Detector options used.
     pub options: EdgeOptions,
     /// One entry per image, in the order given.
@@ -119,6 +151,35 @@ pub(crate) fn load_gray(path: &Path) -> Result<image::GrayImage, CliError> {
     Ok(g.into_owned())
 }
 
+/// Parses `--vertical`.
+fn vertical(arg: &str, camera: Option<&Camera>) -> Result<VerticalReference, CliError> {
+    let bad = |why: &str| CliError::Input(format!("--vertical {arg}: {why}"));
+    match arg {
+        "level" => Ok(VerticalReference::Level),
+        "auto" => Ok(VerticalReference::Estimate),
+        "camera" => {
+            let cam = camera.ok_or_else(|| bad("needs --camera FILE"))?;
+            let vp = vertical_vanishing_point(cam, &nalgebra::Vector3::z())
+                .map_err(|e| bad(&crate::cli::one_line(&e)))?;
+            Ok(VerticalReference::VanishingPoint(vp))
+        }
+        _ => {
+            let v: Vec<f64> = arg
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| bad("expected level, auto, camera or three numbers U,V,W"))?;
+            let [u, vv, w] = v[..] else {
+                return Err(bad("expected level, auto, camera or three numbers U,V,W"));
+            };
+            if !(u.is_finite() && vv.is_finite() && w.is_finite()) || u.hypot(vv).hypot(w) == 0.0 {
+                return Err(bad("the vanishing point must be finite and not (0, 0, 0)"));
+            }
+            Ok(VerticalReference::VanishingPoint([u, vv, w]))
+        }
+    }
+}
+
 fn one(path: &Path, camera: Option<&Camera>, options: &EdgeOptions) -> Result<ImageOut, CliError> {
     let g = load_gray(path)?;
     let (w, h) = g.dimensions();
@@ -135,15 +196,19 @@ fn one(path: &Path, camera: Option<&Camera>, options: &EdgeOptions) -> Result<Im
             ));
         }
     }
-    let edges = EdgeDetector::new(options.clone())
-        .and_then(|mut d| d.detect(&g, camera))
-        .map_err(|e| input_from(path, &e))?;
+    let mut det = EdgeDetector::new(options.clone()).map_err(|e| input_from(path, &e))?;
+    let edges = det.detect(&g, camera).map_err(|e| input_from(path, &e))?;
+    let vp = det.vanishing_point();
     let edges = edges
         .into_iter()
         .map(|e| {
             let ray = match camera {
                 Some(c) => {
-                    let r = edge_ray(&e, c).map_err(|er| input_from(path, &er))?;
+                    let r = match &vp {
+                        Some(vp) => edge_ray_tilted(&e, c, vp),
+                        None => edge_ray(&e, c),
+                    }
+                    .map_err(|er| input_from(path, &er))?;
                     Some(RayOut {
                         theta: r.loc.phi,
                         sigma_theta: r.cov[(1, 1)].max(0.0).sqrt(),
@@ -158,6 +223,8 @@ fn one(path: &Path, camera: Option<&Camera>, options: &EdgeOptions) -> Result<Im
         path: path.display().to_string(),
         width: w,
         height: h,
+        vanishing_point: vp,
+        leaning_lines: det.leaning_lines(),
         edges,
     })
 }
@@ -180,15 +247,39 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         }
         options.min_length = l;
     }
+    options.vertical = vertical(&args.vertical, camera.as_ref())?;
     let images = args
         .images
         .par_iter()
         .map(|p| one(p, camera.as_ref(), &options))
         .collect::<Result<Vec<_>, CliError>>()?;
+    // a level camera assumed on an image whose near-vertical lines mostly lean: say so
+    let warnings: Vec<String> = images
+        .iter()
+        .filter(|i| {
+            matches!(options.vertical, VerticalReference::Level)
+                && i.leaning_lines >= 5
+                && i.leaning_lines > i.edges.len()
+        })
+        .map(|i| {
+            format!(
+                "{}: {} near-vertical lines lean 2–20° from the image columns against {} \
+                 edges kept: is the camera tilted or rolled? (--vertical auto)",
+                i.path,
+                i.leaning_lines,
+                i.edges.len()
+            )
+        })
+        .collect();
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
     let out = EdgesOut {
         format: "cps-edges/1",
         camera: args.camera.as_ref().map(|p| p.display().to_string()),
         undistorted: camera.is_some(),
+        vertical: args.vertical.clone(),
+        warnings,
         options,
         images,
     };

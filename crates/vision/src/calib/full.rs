@@ -20,7 +20,8 @@
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{
-    DMatrix, DVector, Dyn, Matrix2, Matrix2x3, Matrix3, Owned, Point3, Rotation3, Vector2, Vector3,
+    DMatrix, DVector, Dyn, Matrix2, Matrix2x3, Matrix2x5, Matrix2x6, Matrix3, Owned, Point3,
+    Rotation3, Vector2, Vector3,
 };
 
 use super::{CalibrationPoints, FullOptions};
@@ -65,7 +66,7 @@ pub(crate) struct PointDerivatives {
     /// Distorted pixel (Xf, Yf).
     pub pixel: Vector2<f64>,
     /// ∂pixel/∂(f, κ1, Cx, Cy, sx).
-    pub d_intr: nalgebra::Matrix2x5<f64>,
+    pub d_intr: Matrix2x5<f64>,
     /// ∂pixel/∂`p_c`.
     pub d_pc: Matrix2x3<f64>,
 }
@@ -90,7 +91,7 @@ pub(crate) fn project_with_derivatives(
     let du_dpc = Matrix2x3::new(1.0, 0.0, -p_c.x / zc, 0.0, 1.0, -p_c.y / zc) * (cam.f / zc);
     let du_df = Vector2::new(p_c.x / zc, p_c.y / zc);
     let dd_dk = -(ainv * d) * d2;
-    let mut d_intr = nalgebra::Matrix2x5::zeros();
+    let mut d_intr = Matrix2x5::zeros();
     d_intr.set_column(0, &(pix_d * du_df));
     d_intr.set_column(1, &(sm * dd_dk));
     d_intr.set_column(2, &Vector2::new(1.0, 0.0));
@@ -239,6 +240,68 @@ impl<'a> Bundle<'a> {
         Some((res, jac))
     }
 
+    /// Full-intrinsic column of each free intrinsic in the parameter vector: entry k of
+    /// (f, κ1, Cx, Cy, sx) is `Some(column)` when that intrinsic is estimated.
+    pub fn intrinsic_columns(&self) -> [Option<usize>; 5] {
+        let mut cols: [Option<usize>; 5] = [Some(0), Some(1), None, None, None];
+        let mut j = 2;
+        if self.free.center {
+            cols[2] = Some(j);
+            cols[3] = Some(j + 1);
+            j += 2;
+        }
+        if self.free.sx {
+            cols[4] = Some(j);
+        }
+        cols
+    }
+
+    /// Number of views.
+    pub fn view_count(&self) -> usize {
+        self.views.len()
+    }
+
+    /// Visits every point at parameters `x`: `visit(view, e, d_intr, d_pose)` with the
+    /// residual `e` (projected − measured, px), `∂e/∂(f, κ1, Cx, Cy, sx)` (all five; the
+    /// caller masks the fixed ones) and `∂e/∂(ω, T)` of the view. Nothing is allocated.
+    /// `false` when a point cannot be projected (behind the camera, beyond the fold).
+    pub fn visit_points(
+        &self,
+        x: &DVector<f64>,
+        mut visit: impl FnMut(usize, &Vector2<f64>, &Matrix2x5<f64>, &Matrix2x6<f64>),
+    ) -> bool {
+        for (v, view) in self.views.iter().enumerate() {
+            let (cam, jl) = self.camera_at(x, v);
+            if cam.f <= 0.0 || !cam.f.is_finite() {
+                return false;
+            }
+            for (pw, obs) in view.world.iter().zip(&view.image) {
+                let rp = cam.r * pw.coords;
+                let pc = Point3::from(rp + cam.t);
+                let Some(d) = project_with_derivatives(&cam, &pc) else {
+                    return false;
+                };
+                let e = d.pixel - obs.coords;
+                let dw = d.d_pc * (-skew(&rp) * jl);
+                let mut dp = Matrix2x6::zeros();
+                dp.fixed_view_mut::<2, 3>(0, 0).copy_from(&dw);
+                dp.fixed_view_mut::<2, 3>(0, 3).copy_from(&d.d_pc);
+                visit(v, &e, &d.d_intr, &dp);
+            }
+        }
+        true
+    }
+
+    /// Sets the parameter vector.
+    pub fn set_x(&mut self, x: &DVector<f64>) {
+        self.x.copy_from(x);
+    }
+
+    /// The parameter vector.
+    pub fn x_now(&self) -> &DVector<f64> {
+        &self.x
+    }
+
     /// Jacobian at the current parameters.
     pub fn jacobian_now(&self) -> Option<DMatrix<f64>> {
         self.evaluate(true).and_then(|(_, j)| j)
@@ -379,6 +442,24 @@ pub(crate) fn covariance_from_jacobian(jac: &DMatrix<f64>, sigma2: f64) -> Optio
         }
     }
     Some(cov)
+}
+
+/// `σ² A⁻¹` for the normal matrix `A = JᵀJ`, inverted after scaling to unit diagonal
+/// (the same conditioning as [`covariance_from_jacobian`]'s column scaling); `None` when
+/// `A` is singular.
+pub(crate) fn covariance_from_normal(a: &DMatrix<f64>, sigma2: f64) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let scale: Vec<f64> = (0..n)
+        .map(|j| {
+            let d = a[(j, j)];
+            if d > 0.0 { 1.0 / d.sqrt() } else { 1.0 }
+        })
+        .collect();
+    let scaled = DMatrix::from_fn(n, n, |i, j| a[(i, j)] * scale[i] * scale[j]);
+    let inv = scaled.cholesky()?.inverse();
+    Some(DMatrix::from_fn(n, n, |i, j| {
+        inv[(i, j)] * sigma2 * scale[i] * scale[j]
+    }))
 }
 
 #[cfg(test)]

@@ -34,8 +34,15 @@
 //!    fit; on noise-free data they stop early (f = 269.164 instead of 270 for the
 //!    coplanar set), while this implementation reaches the true parameters. Coplanar data
 //!    are optimised from both rotation solutions of step 3 and the better fit is kept.
-//! 7. **Multi-view** ([`calibrate_planar_views`]): steps 1–5 per view (coplanar), then one
-//!    joint refinement of the shared intrinsics and every view's extrinsics.
+//! 7. **Multi-view** ([`calibrate_planar_views`]): two starts — steps 1–5 per view
+//!    (coplanar) with the given centre, and Zhang's closed form from the views' homographies
+//!    (Zhang 2000, §3.1), which does not use it — each followed by one joint refinement of
+//!    the shared intrinsics and every view's extrinsics on the block normal equations (the
+//!    pose blocks eliminated by the Schur complement: cost linear in the views); the lower
+//!    sum of squares is kept, and whether the starts agree is reported.
+//!
+//! Every full optimisation runs from more than one start (single view: the given centre
+//! and the centre of the image points) and records them in a `StartCheck`.
 //!
 //! The [`ErrorReport`] gives Willson's statistics (distorted/undistorted image-plane
 //! error, object-space error, Weng's normalised calibration error) and the per-point
@@ -75,9 +82,13 @@ mod full;
 mod linear;
 
 mod report;
+mod schur;
 mod willson;
+mod zhang;
 
-pub use report::{ErrorReport, ErrorStats, ParameterUncertainty, PointError, error_report};
+pub use report::{
+    CorrelatedPair, ErrorReport, ErrorStats, ParameterUncertainty, PointError, error_report,
+};
 pub use willson::{
     format_willson_camera, parse_willson_camera, parse_willson_points, read_willson_camera,
     read_willson_points,
@@ -100,13 +111,13 @@ pub struct CalibrationPoints {
 }
 
 impl CalibrationPoints {
-    /// Builds and validates a view (as [`CalibrationPoints::validate`] for view 0).
+    /// Builds and validates a point set (as [`CalibrationPoints::validate`], no view).
     ///
     /// # Errors
     /// [`VisionError::PointCountMismatch`], [`VisionError::NonFinitePoint`].
     pub fn new(world: Vec<Point3<f64>>, image: Vec<Point2<f64>>) -> Result<Self> {
         let p = Self { world, image };
-        p.validate(0)?;
+        p.validate(None)?;
         Ok(p)
     }
 
@@ -125,11 +136,12 @@ impl CalibrationPoints {
         self.world.iter().all(|p| p.z == 0.0)
     }
 
-    /// Checks lengths and finiteness; `view` is the index reported in errors.
+    /// Checks lengths and finiteness; `view` is the index reported in errors (`None` for
+    /// single-view data, whose errors name no view).
     ///
     /// # Errors
     /// [`VisionError::PointCountMismatch`], [`VisionError::NonFinitePoint`].
-    pub fn validate(&self, view: usize) -> Result<()> {
+    pub fn validate(&self, view: Option<usize>) -> Result<()> {
         if self.world.len() != self.image.len() {
             return Err(VisionError::PointCountMismatch {
                 view,
@@ -156,7 +168,7 @@ impl CalibrationPoints {
         Ok(())
     }
 
-    fn check_coplanar(&self, view: usize) -> Result<()> {
+    fn check_coplanar(&self, view: Option<usize>) -> Result<()> {
         if let Some((index, p)) = self.world.iter().enumerate().find(|(_, p)| p.z != 0.0) {
             return Err(VisionError::NotCoplanar {
                 view,
@@ -279,6 +291,108 @@ pub struct Calibration {
     pub evaluations: usize,
     /// Termination of the last nonlinear stage, as the solver reported it.
     pub termination: String,
+    /// The starts tried by the full optimisation and whether they agree (`None` for the
+    /// basic methods, which have a single start).
+    pub start_check: Option<StartCheck>,
+}
+
+/// Where a nonlinear calibration was started from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StartKind {
+    /// Tsai's linear stages with the image centre given in the sensor constants.
+    GivenCenter,
+    /// Tsai's linear stages with the image centre at the centre of the image points'
+    /// bounding box (single view).
+    PointsCenter,
+    /// Zhang's closed form from the views' homographies, independent of the given centre
+    /// (multi-view planar).
+    Homographies,
+}
+
+/// One start of a nonlinear calibration and where it ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartResult {
+    /// The start.
+    pub kind: StartKind,
+    /// Image centre (Cx, Cy) of the start \[pix\].
+    pub start_center: [f64; 2],
+    /// Fitted image centre \[pix\] (`None`: the start failed).
+    pub center: Option<[f64; 2]>,
+    /// Fitted f \[mm\].
+    pub f: Option<f64>,
+    /// RMS distorted image-plane error of the fit over all points \[pix\].
+    pub rms_px: Option<f64>,
+    /// The fit kept (lowest sum of squares).
+    pub kept: bool,
+}
+
+/// The starts of a nonlinear calibration: the result depends on the start when one of
+/// them fails while another converges, or two converge to fits that differ by more than
+/// 0.1 % in f, 0.5 px in the centre, or 1 % in RMS error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartCheck {
+    /// The starts, in the order tried.
+    pub starts: Vec<StartResult>,
+    /// True when the starts disagree or one of them fails (see the type's docs); the fit
+    /// with the lowest sum of squares is kept.
+    pub depends_on_start: bool,
+}
+
+impl StartCheck {
+    fn new(starts: Vec<StartResult>) -> Self {
+        let ok: Vec<&StartResult> = starts.iter().filter(|s| s.center.is_some()).collect();
+        // a start that fails where another converges is a dependence too
+        let mut depends = !ok.is_empty() && ok.len() < starts.len();
+        for (i, a) in ok.iter().enumerate() {
+            for b in &ok[i + 1..] {
+                let (ca, cb) = (a.center.unwrap_or_default(), b.center.unwrap_or_default());
+                let (fa, fb) = (a.f.unwrap_or(0.0), b.f.unwrap_or(0.0));
+                let (ra, rb) = (a.rms_px.unwrap_or(0.0), b.rms_px.unwrap_or(0.0));
+                let df = (fa - fb).abs() > 1e-3 * fa.abs().max(fb.abs());
+                let dc = (ca[0] - cb[0]).hypot(ca[1] - cb[1]) > 0.5;
+                let dr = (ra - rb).abs() > 0.01 * ra.max(rb) && (ra - rb).abs() > 1e-6;
+                depends |= df || dc || dr;
+            }
+        }
+        Self {
+            starts,
+            depends_on_start: depends,
+        }
+    }
+
+    /// A one-line warning when the result depends on the start, `None` otherwise.
+    pub fn warning(&self) -> Option<String> {
+        if !self.depends_on_start {
+            return None;
+        }
+        let describe = |s: &StartResult| {
+            let what = match s.kind {
+                StartKind::GivenCenter => "the given centre",
+                StartKind::PointsCenter => "the image points' centre",
+                StartKind::Homographies => "Zhang's homography start",
+            };
+            match (s.center, s.f, s.rms_px) {
+                (Some(c), Some(f), Some(r)) => format!(
+                    "from {what} ({:.1}, {:.1}) px: f {f:.4} mm, centre ({:.1}, {:.1}) px, \
+                     RMS {r:.3} px{}",
+                    s.start_center[0],
+                    s.start_center[1],
+                    c[0],
+                    c[1],
+                    if s.kept { " (kept)" } else { "" }
+                ),
+                _ => format!(
+                    "from {what} ({:.1}, {:.1}) px: failed",
+                    s.start_center[0], s.start_center[1]
+                ),
+            }
+        };
+        let parts: Vec<String> = self.starts.iter().map(describe).collect();
+        Some(format!(
+            "the calibration depends on its start; {}",
+            parts.join("; ")
+        ))
+    }
 }
 
 /// Minimum points of the basic coplanar method.
@@ -395,9 +509,9 @@ pub fn calibrate_coplanar_with(
     settings: &WillsonLmSettings,
 ) -> Result<Calibration> {
     sensor.validate()?;
-    points.validate(0)?;
+    points.validate(None)?;
     points.check_count("coplanar Tsai calibration", MIN_POINTS_COPLANAR)?;
-    points.check_coplanar(0)?;
+    points.check_coplanar(None)?;
     let (camera, evaluations, termination) =
         basic_camera(linear::MIN_TILT, sensor, points, true, settings)?;
     finish_basic(camera, points, Method::Coplanar, evaluations, termination)
@@ -427,7 +541,7 @@ pub fn calibrate_noncoplanar_with(
     settings: &WillsonLmSettings,
 ) -> Result<Calibration> {
     sensor.validate()?;
-    points.validate(0)?;
+    points.validate(None)?;
     points.check_count("non-coplanar Tsai calibration", MIN_POINTS_NONCOPLANAR)?;
     let (camera, evaluations, termination) =
         basic_camera(linear::MIN_TILT, sensor, points, false, settings)?;
@@ -456,26 +570,20 @@ fn finish_basic(
         uncertainty,
         evaluations,
         termination,
+        start_check: None,
     })
 }
 
-fn full_single(
+/// The best full optimisation from one image centre: Tsai's start (and, coplanar, its
+/// mirrored rotation), the lowest sum of squares kept.
+fn full_from_center(
     sensor: &SensorConstants,
     points: &CalibrationPoints,
     coplanar: bool,
     options: &FullOptions,
-) -> Result<Calibration> {
-    sensor.validate()?;
-    points.validate(0)?;
-    points.check_count("full-optimisation Tsai calibration", MIN_POINTS_FULL)?;
-    if coplanar {
-        points.check_coplanar(0)?;
-    }
+    free: full::Free,
+) -> Result<(f64, full::Refined)> {
     let (start, _, _) = basic_camera(linear::MIN_TILT, sensor, points, coplanar, &options.basic)?;
-    let free = full::Free {
-        center: options.fit_center,
-        sx: options.fit_sx && !coplanar,
-    };
     let views = std::slice::from_ref(points);
     let mut starts = vec![start];
     if coplanar {
@@ -512,14 +620,98 @@ fn full_single(
             }
         }
     }
-    let refined = match (best, first_err) {
-        (Some((_, r)), _) => r,
-        (None, Some(e)) => return Err(e),
-        (None, None) => {
-            return Err(VisionError::DegenerateCalibration {
-                reason: "full optimisation: no usable start".into(),
-            });
+    match (best, first_err) {
+        (Some(b), _) => Ok(b),
+        (None, Some(e)) => Err(e),
+        (None, None) => Err(VisionError::DegenerateCalibration {
+            reason: "full optimisation: no usable start".into(),
+        }),
+    }
+}
+
+/// Centre of the bounding box of the image points \[pix\].
+fn points_center(points: &CalibrationPoints) -> [f64; 2] {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in &points.image {
+        lo = [lo[0].min(p.x), lo[1].min(p.y)];
+        hi = [hi[0].max(p.x), hi[1].max(p.y)];
+    }
+    [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0]
+}
+
+fn full_single(
+    sensor: &SensorConstants,
+    points: &CalibrationPoints,
+    coplanar: bool,
+    options: &FullOptions,
+) -> Result<Calibration> {
+    sensor.validate()?;
+    points.validate(None)?;
+    points.check_count("full-optimisation Tsai calibration", MIN_POINTS_FULL)?;
+    if coplanar {
+        points.check_coplanar(None)?;
+    }
+    let free = full::Free {
+        center: options.fit_center,
+        sx: options.fit_sx && !coplanar,
+    };
+    // Two starts when the centre is estimated: the given centre and the centre of the
+    // image points (a bad given centre can end in a wrong local minimum); the lower sum of
+    // squares is kept, and a disagreement is reported in `start_check`.
+    let mut centers = vec![(StartKind::GivenCenter, [sensor.cx, sensor.cy])];
+    let pc = points_center(points);
+    if options.fit_center && (pc[0] - sensor.cx).hypot(pc[1] - sensor.cy) > 1.0 {
+        centers.push((StartKind::PointsCenter, pc));
+    }
+    let n = points.len() as f64;
+    let mut results = Vec::new();
+    let mut tried = Vec::new();
+    let mut given_err = None;
+    for (kind, c) in centers {
+        let mut s = *sensor;
+        (s.cx, s.cy) = (c[0], c[1]);
+        match full_from_center(&s, points, coplanar, options, free) {
+            Ok((sse, r)) => {
+                let cam = &r.cameras[0];
+                tried.push(StartResult {
+                    kind,
+                    start_center: c,
+                    center: Some([cam.sensor.cx, cam.sensor.cy]),
+                    f: Some(cam.f),
+                    rms_px: Some((sse / n).sqrt()),
+                    kept: false,
+                });
+                results.push(Some((sse, r)));
+            }
+            Err(e) => {
+                tried.push(StartResult {
+                    kind,
+                    start_center: c,
+                    center: None,
+                    f: None,
+                    rms_px: None,
+                    kept: false,
+                });
+                if kind == StartKind::GivenCenter {
+                    given_err = Some(e);
+                }
+                results.push(None);
+            }
         }
+    }
+    let best = results
+        .iter()
+        .enumerate()
+        .filter_map(|(k, r)| r.as_ref().map(|(sse, _)| (k, *sse)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(k, _)| k);
+    let Some((_, refined)) = best.and_then(|k| {
+        tried[k].kept = true;
+        results[k].take()
+    }) else {
+        return Err(given_err.unwrap_or(VisionError::DegenerateCalibration {
+            reason: "full optimisation: no usable start".into(),
+        }));
     };
     let camera = refined.cameras[0].clone();
     let report = error_report(&camera, points)?;
@@ -538,6 +730,7 @@ fn full_single(
         uncertainty,
         evaluations: refined.evaluations,
         termination: refined.termination,
+        start_check: Some(StartCheck::new(tried)),
     })
 }
 
@@ -597,9 +790,25 @@ pub struct MultiViewOptions {
     /// Solver options of the joint refinement; `fit_center` and `fit_sx` choose the
     /// free intrinsics (default: centre free, sx fixed at the sensor's value).
     pub full: FullOptions,
-    /// A view is flagged as an outlier when its RMS reprojection error exceeds this
-    /// factor times the median of the views' RMS errors (default 3; ≥ 1).
-    pub outlier_factor: f64,
+    /// k of the outlier-view rule [`OutlierRule`]: a view is an outlier when its RMS error
+    /// exceeds median + k·σ̂ of the views' RMS errors (default 3; > 0).
+    pub outlier_k: f64,
+    /// Parameter pairs with a correlation coefficient of at least this magnitude are
+    /// listed in [`MultiViewCalibration::correlated`] (default 0.95; in (0, 1]).
+    pub correlation_threshold: f64,
+    /// Solver of the joint refinement (default [`MultiViewSolver::Schur`]).
+    pub solver: MultiViewSolver,
+}
+
+/// Solver of the multi-view joint refinement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MultiViewSolver {
+    /// Levenberg–Marquardt on the block normal equations, the pose blocks eliminated by
+    /// the Schur complement: O(V) per iteration (default).
+    Schur,
+    /// The `levenberg-marquardt` crate on the dense Jacobian (QR of 2n × (p + 6V)):
+    /// O(n V²) per iteration; kept for comparison.
+    Dense,
 }
 
 impl Default for MultiViewOptions {
@@ -609,8 +818,75 @@ impl Default for MultiViewOptions {
                 fit_sx: false,
                 ..FullOptions::default()
             },
-            outlier_factor: 3.0,
+            outlier_k: 3.0,
+            correlation_threshold: 0.95,
+            solver: MultiViewSolver::Schur,
         }
+    }
+}
+
+/// The figures of one view of a multi-view calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewSummary {
+    /// Number of points of the view.
+    pub points: usize,
+    /// RMS distorted image-plane error of the view \[pix\].
+    pub rms_px: f64,
+    /// Largest distorted image-plane error of the view \[pix\].
+    pub max_px: f64,
+    /// Flagged by the [`OutlierRule`].
+    pub outlier: bool,
+}
+
+/// The robust outlier-view rule and its figures: a view is an outlier when its RMS error
+/// exceeds `median + k σ̂`, σ̂ = max(1.4826 MAD, 0.1 median), MAD the median absolute
+/// deviation of the views' RMS errors from their median — Hampel's identifier (Hampel,
+/// "The influence curve and its role in robust estimation", JASA 69, 1974; Leys et al.,
+/// "Detecting outliers: do not use standard deviation around the mean, use absolute
+/// deviation around the median", J. Exp. Soc. Psychol. 49, 2013). 1.4826 makes the MAD a
+/// consistent σ for Gaussian data; the floor 0.1 × median keeps a set of near-identical
+/// views (MAD ≈ 0) from flagging one a few per cent worse (the RMS of 54 points with
+/// Gaussian noise scatters by ≈ 7 % from view to view).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OutlierRule {
+    /// k.
+    pub k: f64,
+    /// Median of the views' RMS errors \[pix\].
+    pub median_px: f64,
+    /// σ̂ \[pix\].
+    pub sigma_px: f64,
+    /// The threshold median + k σ̂ \[pix\].
+    pub threshold_px: f64,
+}
+
+impl OutlierRule {
+    /// The rule's figures for the views' RMS errors `rms` (px).
+    pub fn new(k: f64, rms: &[f64]) -> Self {
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            let n = v.len();
+            if n == 0 {
+                0.0
+            } else if n % 2 == 1 {
+                v[n / 2]
+            } else {
+                0.5 * (v[n / 2 - 1] + v[n / 2])
+            }
+        };
+        let m = median(&mut rms.to_vec());
+        let mad = median(&mut rms.iter().map(|r| (r - m).abs()).collect());
+        let sigma = (1.4826 * mad).max(0.1 * m);
+        Self {
+            k,
+            median_px: m,
+            sigma_px: sigma,
+            threshold_px: m + k * sigma,
+        }
+    }
+
+    /// True when an RMS error `rms` (px) is an outlier.
+    pub fn is_outlier(&self, rms: f64) -> bool {
+        rms > self.threshold_px
     }
 }
 
@@ -621,51 +897,40 @@ pub struct MultiViewCalibration {
     pub cameras: Vec<Camera>,
     /// The error report of each view.
     pub reports: Vec<ErrorReport>,
+    /// The error report over the points of all views (Willson's statistics).
+    pub report: ErrorReport,
     /// RMS of the distorted image-plane error over all points \[pix\].
     pub rms_px: f64,
-    /// Views whose RMS error exceeds `outlier_factor` × the median view RMS.
+    /// Largest distorted image-plane error over all points \[pix\].
+    pub max_px: f64,
+    /// Per-view points, RMS, maximum and outlier flag.
+    pub views: Vec<ViewSummary>,
+    /// The outlier-view rule with its figures.
+    pub outlier_rule: OutlierRule,
+    /// Views flagged by the rule.
     pub outlier_views: Vec<usize>,
     /// Standard deviations of the shared intrinsics and of every view's extrinsics.
     pub uncertainty: Option<ParameterUncertainty>,
+    /// Parameter pairs with |ρ| ≥ the options' `correlation_threshold`, strongest first.
+    pub correlated: Vec<CorrelatedPair>,
+    /// The starts tried (Tsai's with the given centre, Zhang's homography start) and
+    /// whether the result depends on them.
+    pub start_check: StartCheck,
     /// Residual evaluations of the joint refinement.
     pub evaluations: usize,
     /// Termination of the joint refinement.
     pub termination: String,
 }
 
-/// Multi-view calibration of one camera from a planar target (`z_w` = 0 in the target
-/// frame) seen in several images: basic coplanar Tsai per view (Cx, Cy, sx at the
-/// sensor's values), then joint Levenberg–Marquardt refinement of the shared f, κ1,
-/// (Cx, Cy), (sx) and each view's R, T on the distorted pixel error.
-///
-/// `views[v]` holds the target points of image v (mm, z = 0) and their image positions
-/// (pixels). The start of the shared f is the median of the estimates of the views tilted
-/// by 5° or more; views seen (nearly) head-on are accepted: their R, Tx, Ty come from the
-/// radial alignment constraint and their Tz from the shared f.
-///
-/// # Errors
-/// [`VisionError::TooFewPoints`] (no view, or a view with < 5 points),
-/// [`VisionError::NotCoplanar`], invalid data, [`VisionError::DegenerateCalibration`]
-/// when a view is degenerate (collinear points, …) or no view is tilted by 5°,
-/// [`VisionError::NoConvergence`].
-pub fn calibrate_planar_views(
+/// Tsai's per-view start of the multi-view calibration (basic coplanar per view with the
+/// given centre, shared median f).
+fn tsai_multi_start(
     sensor: &SensorConstants,
     views: &[CalibrationPoints],
     options: &MultiViewOptions,
-) -> Result<MultiViewCalibration> {
-    sensor.validate()?;
-    if views.is_empty() {
-        return Err(VisionError::TooFewPoints {
-            method: "multi-view calibration (views)",
-            needed: 1,
-            got: 0,
-        });
-    }
+) -> Result<Vec<Camera>> {
     let mut starts = Vec::with_capacity(views.len());
     for (v, view) in views.iter().enumerate() {
-        view.validate(v)?;
-        view.check_count("multi-view calibration (per view)", MIN_POINTS_COPLANAR)?;
-        view.check_coplanar(v)?;
         let (cam, _, _) =
             basic_camera(0.0, sensor, view, true, &options.full.basic).map_err(|e| match e {
                 VisionError::DegenerateCalibration { reason } => {
@@ -721,6 +986,61 @@ pub fn calibrate_planar_views(
         c.f = f0;
         c.kappa1 = 0.0;
     }
+    Ok(starts)
+}
+
+/// Multi-view calibration of one camera from a planar target (`z_w` = 0 in the target
+/// frame) seen in several images: joint Levenberg–Marquardt refinement of the shared f,
+/// κ1, (Cx, Cy), (sx) and each view's R, T on the distorted pixel error, solved on the
+/// block normal equations (Schur complement on the per-view pose blocks: the cost of an
+/// iteration grows linearly with the views; module `schur`).
+///
+/// Two starts: basic coplanar Tsai per view with the sensor's Cx, Cy, sx (the shared f
+/// the median of the estimates of the views tilted by 5° or more; views seen (nearly)
+/// head-on get R, Tx, Ty from the radial alignment constraint and Tz from the shared f),
+/// and Zhang's closed form from the views' homographies, which does not use the given
+/// centre (module `zhang`; two views or more). The fit with the lower sum of squares is
+/// kept; [`MultiViewCalibration::start_check`] says whether the two disagree.
+///
+/// `views[v]` holds the target points of image v (mm, z = 0) and their image positions
+/// (pixels).
+///
+/// # Errors
+/// [`VisionError::TooFewPoints`] (no view, or a view with < 5 points),
+/// [`VisionError::NotCoplanar`], invalid data, [`VisionError::DegenerateCalibration`]
+/// when a view is degenerate (collinear points, …) or no view is tilted by 5°,
+/// [`VisionError::InvalidParameter`] for out-of-range options,
+/// [`VisionError::NoConvergence`].
+pub fn calibrate_planar_views(
+    sensor: &SensorConstants,
+    views: &[CalibrationPoints],
+    options: &MultiViewOptions,
+) -> Result<MultiViewCalibration> {
+    sensor.validate()?;
+    if !(options.outlier_k.is_finite() && options.outlier_k > 0.0) {
+        return Err(VisionError::InvalidParameter {
+            name: "outlier_k",
+            value: options.outlier_k,
+        });
+    }
+    if !(options.correlation_threshold > 0.0 && options.correlation_threshold <= 1.0) {
+        return Err(VisionError::InvalidParameter {
+            name: "correlation_threshold",
+            value: options.correlation_threshold,
+        });
+    }
+    if views.is_empty() {
+        return Err(VisionError::TooFewPoints {
+            method: "multi-view calibration (views)",
+            needed: 1,
+            got: 0,
+        });
+    }
+    for (v, view) in views.iter().enumerate() {
+        view.validate(Some(v))?;
+        view.check_count("multi-view calibration (per view)", MIN_POINTS_COPLANAR)?;
+        view.check_coplanar(Some(v))?;
+    }
     let free = full::Free {
         center: options.full.fit_center,
         sx: options.full.fit_sx,
@@ -734,32 +1054,118 @@ pub fn calibrate_planar_views(
             got: total,
         });
     }
-    let refined = full::refine(&starts, views, free, &options.full, "multi-view refinement")?;
+    let tsai = tsai_multi_start(sensor, views, options)?;
+    let mut candidates = vec![(StartKind::GivenCenter, [sensor.cx, sensor.cy], Some(tsai))];
+    if free.center {
+        let z = zhang::start(sensor, views);
+        let c = z
+            .as_ref()
+            .map_or([f64::NAN; 2], |c| [c[0].sensor.cx, c[0].sensor.cy]);
+        candidates.push((StartKind::Homographies, c, z));
+    }
+    let mut tried = Vec::new();
+    let mut results: Vec<Option<(f64, full::Refined)>> = Vec::new();
+    let mut first_err = None;
+    for (kind, c, start) in candidates {
+        let outcome = start.ok_or(VisionError::DegenerateCalibration {
+            reason: "Zhang's start: the homographies do not determine the intrinsics".into(),
+        });
+        let outcome = outcome.and_then(|s| match options.solver {
+            MultiViewSolver::Schur => {
+                schur::refine(&s, views, free, &options.full, "multi-view refinement")
+            }
+            MultiViewSolver::Dense => {
+                full::refine(&s, views, free, &options.full, "multi-view refinement")
+            }
+        });
+        match outcome {
+            Ok(r) => {
+                let sse = full::Bundle::new(&r.cameras, views, free)
+                    .residuals_now()
+                    .map_or(f64::INFINITY, |v| v.norm_squared());
+                let cam = &r.cameras[0];
+                tried.push(StartResult {
+                    kind,
+                    start_center: c,
+                    center: Some([cam.sensor.cx, cam.sensor.cy]),
+                    f: Some(cam.f),
+                    rms_px: Some((sse / total as f64).sqrt()),
+                    kept: false,
+                });
+                results.push(Some((sse, r)));
+            }
+            Err(e) => {
+                tried.push(StartResult {
+                    kind,
+                    start_center: c,
+                    center: None,
+                    f: None,
+                    rms_px: None,
+                    kept: false,
+                });
+                if kind == StartKind::GivenCenter {
+                    first_err = Some(e);
+                }
+                results.push(None);
+            }
+        }
+    }
+    let best = results
+        .iter()
+        .enumerate()
+        .filter_map(|(k, r)| r.as_ref().map(|(sse, _)| (k, *sse)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(k, _)| k);
+    let Some((_, refined)) = best.and_then(|k| {
+        tried[k].kept = true;
+        results[k].take()
+    }) else {
+        return Err(first_err.unwrap_or(VisionError::DegenerateCalibration {
+            reason: "multi-view calibration: no usable start".into(),
+        }));
+    };
     let mut reports = Vec::with_capacity(views.len());
     for (cam, view) in refined.cameras.iter().zip(views) {
         reports.push(error_report(cam, view)?);
     }
-    let sse: f64 = reports.iter().map(|r| r.distorted.sse).sum();
-    let rms_px = (sse / total as f64).sqrt();
-    let mut view_rms: Vec<f64> = reports.iter().map(|r| r.distorted.rms).collect();
-    view_rms.sort_by(f64::total_cmp);
-    let median = view_rms[view_rms.len() / 2];
-    let outlier_views = reports
+    let report = ErrorReport::combine(&reports);
+    let view_rms: Vec<f64> = reports.iter().map(|r| r.distorted.rms).collect();
+    let outlier_rule = OutlierRule::new(options.outlier_k, &view_rms);
+    let summaries: Vec<ViewSummary> = reports
+        .iter()
+        .map(|r| ViewSummary {
+            points: r.points.len(),
+            rms_px: r.distorted.rms,
+            max_px: r.distorted.max,
+            outlier: outlier_rule.is_outlier(r.distorted.rms),
+        })
+        .collect();
+    let outlier_views = summaries
         .iter()
         .enumerate()
-        .filter(|(_, r)| r.distorted.rms > options.outlier_factor * median)
+        .filter(|(_, v)| v.outlier)
         .map(|(i, _)| i)
         .collect();
     let uncertainty = refined
         .covariance
         .as_ref()
         .map(|c| ParameterUncertainty::from_bundle(c, &refined.cameras, refined.free));
+    let correlated = uncertainty
+        .as_ref()
+        .map(|u| u.correlated_pairs(options.correlation_threshold))
+        .unwrap_or_default();
     Ok(MultiViewCalibration {
         cameras: refined.cameras,
+        rms_px: report.distorted.rms,
+        max_px: report.distorted.max,
+        report,
         reports,
-        rms_px,
+        views: summaries,
+        outlier_rule,
         outlier_views,
         uncertainty,
+        correlated,
+        start_check: StartCheck::new(tried),
         evaluations: refined.evaluations,
         termination: refined.termination,
     })

@@ -102,6 +102,38 @@ impl ErrorReport {
     }
 }
 
+impl ErrorReport {
+    /// The report over the points of several reports (e.g. every view of a multi-view
+    /// calibration): the statistics recomputed from all their points, the points in order.
+    pub fn combine<'a>(reports: impl IntoIterator<Item = &'a ErrorReport>) -> ErrorReport {
+        let points: Vec<PointError> = reports
+            .into_iter()
+            .flat_map(|r| r.points.iter().copied())
+            .collect();
+        let nce = ErrorStats::from_errors(points.iter().map(|p| p.normalized));
+        ErrorReport {
+            distorted: ErrorStats::from_errors(points.iter().map(|p| p.distorted_px.norm())),
+            undistorted: ErrorStats::from_errors(points.iter().map(|p| p.undistorted_px)),
+            object_space: ErrorStats::from_errors(points.iter().map(|p| p.object_mm)),
+            normalized_calibration_error: nce.mean,
+            normalized_calibration_error_stddev: nce.stddev,
+            points,
+        }
+    }
+}
+
+/// A pair of estimated parameters whose correlation coefficient is large: the data
+/// separate them poorly (e.g. f and Tz of a view seen nearly head-on).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CorrelatedPair {
+    /// First parameter (a name of [`ParameterUncertainty::names`]).
+    pub a: String,
+    /// Second parameter.
+    pub b: String,
+    /// Correlation coefficient `C_ab / (σ_a σ_b)`, in \[−1, 1\].
+    pub rho: f64,
+}
+
 /// Computes the error report of `camera` on `points`.
 ///
 /// # Errors
@@ -109,7 +141,7 @@ impl ErrorReport {
 /// when a point cannot be projected; invalid camera or points.
 pub fn error_report(camera: &Camera, points: &CalibrationPoints) -> Result<ErrorReport> {
     camera.validate()?;
-    points.validate(0)?;
+    points.validate(None)?;
     let s = &camera.sensor;
     let (dpx, dpy) = (s.dpx(), s.dpy());
     let fu = s.sx * camera.f / dpx;
@@ -177,6 +209,31 @@ impl ParameterUncertainty {
             .map(|i| self.std[i])
     }
 
+    /// The pairs of parameters with `|ρ| ≥ threshold`, strongest first (`threshold` in
+    /// \[0, 1\]; 0.95 is a usual flag for "not separated by the data").
+    pub fn correlated_pairs(&self, threshold: f64) -> Vec<CorrelatedPair> {
+        let n = self.std.len();
+        let mut out = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = self.std[i] * self.std[j];
+                if d.is_nan() || d <= 0.0 {
+                    continue;
+                }
+                let rho = (self.covariance[(i, j)] / d).clamp(-1.0, 1.0);
+                if rho.abs() >= threshold {
+                    out.push(CorrelatedPair {
+                        a: self.names[i].clone(),
+                        b: self.names[j].clone(),
+                        rho,
+                    });
+                }
+            }
+        }
+        out.sort_by(|x, y| y.rho.abs().total_cmp(&x.rho.abs()));
+        out
+    }
+
     /// From a bundle covariance (intrinsics, then per view ω and T).
     pub(crate) fn from_bundle(cov: &DMatrix<f64>, cameras: &[Camera], free: Free) -> Self {
         let c0 = &cameras[0];
@@ -192,7 +249,9 @@ impl ParameterUncertainty {
         }
         let ni = names.len();
         let n = cov.nrows();
-        let mut g = DMatrix::<f64>::identity(n, n);
+        // G = blockdiag(I, J_1, I, J_2, I, …): G C Gᵀ applied block by block (O(n²), where a
+        // dense product would be O(n³) in the number of views)
+        let mut covariance = cov.clone();
         let multi = cameras.len() > 1;
         for (v, cam) in cameras.iter().enumerate() {
             let o = ni + 6 * v;
@@ -211,13 +270,11 @@ impl ParameterUncertainty {
                 values.push(cam.t[k]);
             }
             let jac = rpy_jacobian(&cam.r);
-            for i in 0..3 {
-                for j in 0..3 {
-                    g[(o + i, o + j)] = jac[(i, j)];
-                }
-            }
+            let rows = jac * covariance.rows(o, 3);
+            covariance.rows_mut(o, 3).copy_from(&rows);
+            let cols = covariance.columns(o, 3) * jac.transpose();
+            covariance.columns_mut(o, 3).copy_from(&cols);
         }
-        let covariance = &g * cov * g.transpose();
         let std = (0..n).map(|i| covariance[(i, i)].max(0.0).sqrt()).collect();
         Self {
             names,

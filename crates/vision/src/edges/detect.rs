@@ -221,6 +221,8 @@ pub struct EdgeDetector {
     smooth: Vec<u16>,
     grad: Vec<i16>,
     points: Vec<EdgePoint>,
+    /// The points of one row before the direction test (extraction scratch).
+    row_points: Vec<EdgePoint>,
     /// Polarity of each chain, by id.
     chain_positive: Vec<bool>,
     owner: Vec<Owner>,
@@ -234,6 +236,7 @@ pub struct EdgeDetector {
     pieces: Vec<Stats>,
     by_column: Vec<(f64, u32)>,
     vanishing_point: Option<[f64; 3]>,
+    leaning: usize,
 }
 
 impl EdgeDetector {
@@ -248,6 +251,7 @@ impl EdgeDetector {
             smooth: Vec::new(),
             grad: Vec::new(),
             points: Vec::new(),
+            row_points: Vec::new(),
             chain_positive: Vec::new(),
             owner: Vec::new(),
             cursor: Vec::new(),
@@ -260,6 +264,7 @@ impl EdgeDetector {
             pieces: Vec::new(),
             by_column: Vec::new(),
             vanishing_point: None,
+            leaning: 0,
         })
     }
 
@@ -272,6 +277,14 @@ impl EdgeDetector {
     /// pixel coordinates, unit norm for an estimated one); `None` for a level camera.
     pub fn vanishing_point(&self) -> Option<[f64; 3]> {
         self.vanishing_point
+    }
+
+    /// Lines of the last detection that were long enough and within
+    /// [`EdgeOptions::max_tilt_deg`] of the image columns but dropped because they miss
+    /// the image of the vertical by more than `max_angle_deg`: many of them against few
+    /// edges kept suggest a tilted or rolled camera given as level.
+    pub fn leaning_lines(&self) -> usize {
+        self.leaning
     }
 
     /// Detects the vertical edges of `image` (see the module docs for the method).
@@ -367,6 +380,16 @@ impl EdgeDetector {
         self.cand.resize(w, 0);
         self.mask.clear();
         self.mask.resize(w, 0);
+        let blank = EdgePoint {
+            u: 0.0,
+            v: 0,
+            mag: 0,
+            contrast: 0.0,
+            chain: 0,
+        };
+        self.row_points.clear();
+        self.row_points.resize(w, blank);
+        let row_points = &mut self.row_points[..];
         let smooth = &mut self.smooth[..];
         let grad = &mut self.grad[..];
         let cand = &mut self.cand[..];
@@ -418,6 +441,10 @@ impl EdgeDetector {
                     n += usize::from(m);
                 }
             }
+            // Every candidate is written to the row buffer and kept by advancing the count
+            // (no data-dependent branch: on noisy images the direction test is a coin flip
+            // that a branch predictor cannot learn).
+            let mut kept = 0usize;
             for &cc in &cand[..n] {
                 let cc = cc as usize;
                 let a = i32::from(g[cc]);
@@ -428,9 +455,7 @@ impl EdgeDetector {
                 let gy =
                     (i32::from(down[cc - 1]) + 2 * i32::from(down[cc]) + i32::from(down[cc + 1]))
                         - (i32::from(up[cc - 1]) + 2 * i32::from(up[cc]) + i32::from(up[cc + 1]));
-                if (gy.abs() as f32) * gy_scale > m as f32 {
-                    continue;
-                }
+                let keep = (gy.abs() as f32) * gy_scale <= m as f32;
                 // Parabola through the three samples: exact for an area-sampled step.
                 let (lf, mf, rf) = (left as f32, m as f32, right as f32);
                 let den = lf - 2.0 * mf + rf;
@@ -441,14 +466,16 @@ impl EdgeDetector {
                 };
                 // Σ of the three central differences = 2 C for a step of height C.
                 let contrast = ((lf + mf + rf) * inv_2wsum).max(0.0);
-                points.push(EdgePoint {
+                row_points[kept] = EdgePoint {
                     u: cc as f64 + f64::from(delta),
                     v: r as u32,
                     mag: m.min(i32::from(u16::MAX)) as u16,
                     contrast,
-                    chain: if s > 0 { 1 } else { 0 }, // polarity until linked
-                });
+                    chain: u32::from(s > 0), // polarity until linked
+                };
+                kept += usize::from(keep);
             }
+            points.extend_from_slice(&row_points[..kept]);
         }
         self.points = points;
     }
@@ -485,18 +512,24 @@ impl EdgeDetector {
             let col = ((p.u + 0.5) as usize).min(width - 1);
             let lo = col.saturating_sub(LINK_WINDOW);
             let hi = (col + LINK_WINDOW).min(width - 1);
-            let mut best: Option<(usize, f32)> = None;
             let pu = p.u as f32;
+            // Branch-free scan of the window (selects instead of jumps: on noisy images which
+            // entries qualify is unpredictable); the nearest qualifying entry, first on ties.
+            let (mut best_k, mut bd) = (usize::MAX, f32::INFINITY);
             for (k, o) in owner[base + lo..=base + hi].iter().enumerate() {
-                if o.id == NO_CHAIN || o.row == row || row - o.row > max_age {
-                    continue;
-                }
-                let d = (o.u + o.slope * (row - o.row) as f32 - pu).abs();
-                if d <= tol && best.is_none_or(|(_, bd)| d < bd) {
-                    best = Some((base + lo + k, d));
-                }
+                let age = row.wrapping_sub(o.row);
+                let valid = (o.id != NO_CHAIN) & (age != 0) & (age <= max_age);
+                let d = (o.u + o.slope * age as f32 - pu).abs();
+                let better = valid & (d <= tol) & (d < bd);
+                bd = if better { d } else { bd };
+                best_k = if better { k } else { best_k };
             }
-            let entry = if let Some((slot, _)) = best {
+            let best = if best_k == usize::MAX {
+                None
+            } else {
+                Some(base + lo + best_k)
+            };
+            let entry = if let Some(slot) = best {
                 // Move the chain's entry to the new column and update it.
                 let mut o = owner[slot];
                 owner[slot] = empty;
@@ -707,7 +740,9 @@ impl EdgeDetector {
         };
         self.vanishing_point = vp.map(|v| [v[0], v[1], v[2]]);
         let max_angle = o.max_angle_deg.to_radians();
+        let max_tilt = o.max_tilt_deg.to_radians();
         let mut edges = Vec::new();
+        self.leaning = 0;
         for p in candidates {
             let (mu, mv) = (p.mean_u(), p.mean_v());
             let b = p.slope();
@@ -716,6 +751,7 @@ impl EdgeDetector {
                 Some(vp) => angle_to_vanishing_point(mu, mv, b, vp) <= max_angle,
             };
             if !ok {
+                self.leaning += usize::from(b.atan().abs() <= max_tilt);
                 continue;
             }
             let (svv, _, _) = p.centred();
@@ -777,31 +813,84 @@ fn angle_to_vanishing_point(u: f64, v: f64, b: f64, vp: &Vector3<f64>) -> f64 {
     cross.atan2(dot)
 }
 
-/// The vertical vanishing point from near-vertical lines: the homogeneous point `x`
-/// minimising `Σ wᵢ (lᵢ·x)²` over unit `x` (lᵢ the normalised lines, wᵢ their lengths),
-/// re-estimated once over the lines within `tol` of the first estimate.
+/// Lines used as hypotheses by the exhaustive two-line search (the longest ones).
+const VP_HYPOTHESIS_LINES: usize = 30;
+
+/// `true` when the line through `(u, v)` with slope `b = du/dv` points to `vp` within the
+/// angle whose sine squared is `sin2` (no trigonometry: the cross and dot products of
+/// [`angle_to_vanishing_point`]).
+fn points_to(u: f64, v: f64, b: f64, vp: &Vector3<f64>, sin2: f64) -> bool {
+    let (du, dv) = (vp[0] - u * vp[2], vp[1] - v * vp[2]);
+    let cross = du - dv * b;
+    let dot = du * b + dv;
+    cross * cross <= sin2 * (cross * cross + dot * dot)
+}
+
+/// The vertical vanishing point from near-vertical lines, robustly: an exhaustive search
+/// over the intersections of every pair of the `VP_HYPOTHESIS_LINES` longest lines (and
+/// the level camera's point at infinity, `(0, 1, 0)`) — the deterministic form of RANSAC's
+/// minimal two-line samples (Fischler & Bolles, "Random sample consensus", CACM 24(6),
+/// 1981) — scored by the number of lines that point to it within `tol`; then
+/// the homogeneous point minimising `Σ wᵢ (lᵢ·x)²` over the inliers of the best hypothesis
+/// (lᵢ the normalised lines, wᵢ their lengths), re-estimated over its own inliers while the
+/// support does not drop (three rounds at most). The same refinement started from the
+/// least squares over all lines competes; the point with the larger support is kept.
 fn estimate_vanishing_point(lines: &[&Stats], tol: f64) -> Option<Vector3<f64>> {
+    let level = Vector3::new(0.0, 1.0, 0.0);
     if lines.len() < 2 {
-        return Some(Vector3::new(0.0, 1.0, 0.0));
+        return Some(level);
     }
     // Work in coordinates centred on the lines and scaled to about ±1, for conditioning.
     let n = lines.len() as f64;
     let cu = lines.iter().map(|p| p.mean_u()).sum::<f64>() / n;
     let cv = lines.iter().map(|p| p.mean_v()).sum::<f64>() / n;
     let scale = 500.0;
-    let solve = |mask: &dyn Fn(&Stats) -> bool| -> Option<Vector3<f64>> {
+    let to_pixels = |x: Vector3<f64>| {
+        let x = Vector3::new(scale * x[0] + cu * x[2], scale * x[1] + cv * x[2], x[2]);
+        let nx = x.norm();
+        (nx.is_finite() && nx > 0.0).then(|| x / nx)
+    };
+    let line_of = |p: &Stats| {
+        let (mu, mv, b) = (
+            (p.mean_u() - cu) / scale,
+            (p.mean_v() - cv) / scale,
+            p.slope(),
+        );
+        // u − mu − b (v − mv) = 0  →  l = (1, −b, −mu + b mv) / √(1 + b²)
+        Vector3::new(1.0, -b, -mu + b * mv) / (1.0 + b * b).sqrt()
+    };
+    let weight = |p: &Stats| p.v_max - p.v_min;
+    let sin2 = tol.sin().powi(2);
+    // support = the number of lines pointing to the point (a length-weighted count let a
+    // few long lines outvote many: 107 instead of 125 edges on the rolled Hypersim image)
+    let score = |vp: &Vector3<f64>| -> usize {
+        lines
+            .iter()
+            .filter(|p| points_to(p.mean_u(), p.mean_v(), p.slope(), vp, sin2))
+            .count()
+    };
+    let mut longest: Vec<&Stats> = lines.to_vec();
+    longest.sort_by(|a, b| weight(b).total_cmp(&weight(a)));
+    longest.truncate(VP_HYPOTHESIS_LINES);
+    let homog: Vec<Vector3<f64>> = longest.iter().map(|p| line_of(p)).collect();
+    let mut best = (score(&level), level);
+    for i in 0..homog.len() {
+        for j in i + 1..homog.len() {
+            let Some(x) = to_pixels(homog[i].cross(&homog[j])) else {
+                continue;
+            };
+            let sc = score(&x);
+            if sc > best.0 {
+                best = (sc, x);
+            }
+        }
+    }
+    let solve = |inlier: &dyn Fn(&Stats) -> bool| -> Option<Vector3<f64>> {
         let mut m = Matrix3::zeros();
         let mut count = 0;
-        for p in lines.iter().filter(|p| mask(p)) {
-            let (mu, mv, b) = (
-                (p.mean_u() - cu) / scale,
-                (p.mean_v() - cv) / scale,
-                p.slope(),
-            );
-            // u − mu − b (v − mv) = 0  →  l = (1, −b, −mu + b mv) / √(1 + b²)
-            let l = Vector3::new(1.0, -b, -mu + b * mv) / (1.0 + b * b).sqrt();
-            let wgt = p.v_max - p.v_min;
-            m += l * l.transpose() * wgt;
+        for p in lines.iter().filter(|p| inlier(p)) {
+            let l = line_of(p);
+            m += l * l.transpose() * weight(p);
             count += 1;
         }
         if count < 2 {
@@ -813,16 +902,33 @@ fn estimate_vanishing_point(lines: &[&Stats], tol: f64) -> Option<Vector3<f64>> 
             .iter()
             .enumerate()
             .min_by(|a, b| a.1.total_cmp(b.1))?;
-        let x = e.eigenvectors.column(k).into_owned();
-        // Back to pixel coordinates: u = scale u' + cu (homogeneous).
-        let x = Vector3::new(scale * x[0] + cu * x[2], scale * x[1] + cv * x[2], x[2]);
-        let x = x / x.norm();
-        x.iter().all(|v| v.is_finite()).then_some(x)
+        to_pixels(e.eigenvectors.column(k).into_owned())
     };
-    let first = solve(&|_| true)?;
-    let refined =
-        solve(&|p| angle_to_vanishing_point(p.mean_u(), p.mean_v(), p.slope(), &first) <= tol);
-    Some(refined.unwrap_or(first))
+    // Refine by least squares over the inliers, three rounds, from the consensus winner and
+    // from the least squares over all lines; the point with the most support is kept.
+    let refine = |start: Vector3<f64>| {
+        let mut x = start;
+        let mut sx = score(&x);
+        for _ in 0..3 {
+            let Some(y) = solve(&|p| points_to(p.mean_u(), p.mean_v(), p.slope(), &x, sin2)) else {
+                break;
+            };
+            let sy = score(&y);
+            if sy < sx {
+                break;
+            }
+            (x, sx) = (y, sy);
+        }
+        (sx, x)
+    };
+    let mut out = refine(best.1);
+    if let Some(all) = solve(&|_| true) {
+        let alt = refine(all);
+        if alt.0 > out.0 {
+            out = alt;
+        }
+    }
+    Some(out.1)
 }
 
 /// `(cos 2πφ, sin 2πφ)` for `φ ∈ [−½, ½]`, to about 1e-3 (a polynomial, cheaper than libm

@@ -86,8 +86,8 @@ pub use detect::{EdgeDetector, MIN_IMAGE_SIDE};
 pub use input::to_gray;
 pub use options::{EdgeOptions, Polarity, VerticalEdge, VerticalReference};
 pub use ray::{
-    bearing_from_column, column_from_bearing, edge_ray, edge_ray_in_robot, ray_from_column,
-    ray_in_robot_uncertain, vertical_vanishing_point,
+    bearing_from_column, column_from_bearing, edge_ray, edge_ray_in_robot, edge_ray_tilted,
+    ray_from_column, ray_in_robot_uncertain, vertical_vanishing_point,
 };
 pub use trinocular::{
     RigView, Triangulation, TrinocularEdge, TrinocularOptions, match_trinocular, triangulate,

@@ -15,8 +15,10 @@ pub enum VerticalReference {
     /// is the level case).
     VanishingPoint([f64; 3]),
     /// A tilted camera, vertical vanishing point unknown: it is estimated from the detected
-    /// near-vertical lines (weighted least squares on the lines' homogeneous coordinates,
-    /// re-weighted once over the inliers), then used as with
+    /// near-vertical lines — an exhaustive search over the intersections of pairs of the
+    /// longest lines, scored by the number of lines pointing to each within
+    /// `max_angle_deg` (RANSAC's two-line minimal samples, all of them), then weighted
+    /// least squares on the inliers' homogeneous coordinates — and used as with
     /// [`VerticalReference::VanishingPoint`]. Candidate lines may deviate from the image
     /// columns by up to [`EdgeOptions::max_tilt_deg`].
     Estimate,
@@ -70,7 +72,8 @@ pub struct EdgeOptions {
     /// Default [`VerticalReference::Level`].
     pub vertical: VerticalReference,
     /// Largest deviation (degrees) from the image columns of the candidate lines used to
-    /// estimate the vanishing point ([`VerticalReference::Estimate`] only). Default 20.
+    /// estimate the vanishing point ([`VerticalReference::Estimate`]), and the range of the
+    /// lines counted by `EdgeDetector::leaning_lines` in the other modes. Default 20.
     pub max_tilt_deg: f64,
     /// Floor added in quadrature to the column σ (px): the sub-pixel interpolation bias,
     /// which does not average out along a column-aligned edge. The parabola's bias is a

@@ -26,13 +26,25 @@
 //! an uncertain `x_RC` the covariance grows by the reference-change term
 //! ([`UncertainLocation::compose_uncertain`]).
 //!
-//! Rays assume a level camera (columns are verticals). For a tilted camera the detector
-//! still finds the edges (through the vertical vanishing point), but the bearing of the
-//! vertical plane then depends on the tilt; [`edge_ray`] uses the column at the principal
-//! point's row, which is exact only for a level camera.
+//! [`edge_ray`] assumes a level camera (columns are verticals). For a tilted or rolled
+//! camera, [`edge_ray_tilted`] uses the vertical vanishing point `vp` (homogeneous
+//! undistorted pixels: known from the camera's rotation through
+//! [`vertical_vanishing_point`], or estimated by the detector): the up direction in the
+//! camera frame is `d = K⁻¹ vp` (sign chosen so that it points to smaller rows), the edge's
+//! line `l` back-projects to the plane of normal `n = Kᵀ l`, which contains `d`; its
+//! horizontal direction `h = n × d` (sign towards the front) gives
+//!
+//! ```text
+//! θ = atan2(h·left, h·fwd),  fwd = z_c − (z_c·d) d (normalised),  left = d × fwd
+//! ```
+//!
+//! the bearing in the *levelled* camera frame (x forward along the optical axis projected
+//! on the horizontal plane, y left). For `vp = (0, 1, 0)` it is `atan((u0 − u)/f)`. σθ is
+//! propagated from the line's covariance (column at its centroid row and slope) by central
+//! differences.
 
 use cps_spmodel::{EntityKind, Location, UncertainLocation};
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
 
 use super::VerticalEdge;
 use crate::camera::Camera;
@@ -159,4 +171,83 @@ pub fn vertical_vanishing_point(camera: &Camera, up_w: &Vector3<f64>) -> Result<
     let fp = camera.focal_length_pixels();
     let (cx, cy) = (camera.sensor.cx, camera.sensor.cy);
     Ok([fp.x * d.x + cx * d.z, fp.y * d.y + cy * d.z, d.z])
+}
+
+/// The bearing θ (rad) of the vertical plane through the line `u = a + b (v − v_line)`
+/// (undistorted px) for a camera with intrinsics `k` and up direction `d` (camera frame,
+/// unit, pointing to smaller rows); module docs.
+fn tilted_bearing(k: &Matrix3<f64>, d: &Vector3<f64>, a: f64, b: f64, v_line: f64) -> f64 {
+    // the line through (a, v_line) with direction (b, 1): l = p × q in homogeneous pixels
+    let p = Vector3::new(a, v_line, 1.0);
+    let q = Vector3::new(a + b, v_line + 1.0, 1.0);
+    let n = k.transpose() * p.cross(&q);
+    let mut h = n.cross(d);
+    let z = Vector3::z();
+    let fwd = (z - d * z.dot(d)).normalize();
+    let left = d.cross(&fwd);
+    if h.dot(&fwd) < 0.0 {
+        h = -h;
+    }
+    h.dot(&left).atan2(h.dot(&fwd))
+}
+
+/// The projection ray of `edge` for a tilted or rolled camera whose vertical vanishing
+/// point is `vp` (homogeneous undistorted pixel coordinates; `(0, 1, 0)` is level): the
+/// bearing of the vertical plane through the edge in the levelled camera frame (module
+/// docs), σθ from the edge's line covariance, `σy = 0`.
+///
+/// # Errors
+/// The camera's validation errors; [`VisionError::NonFiniteEdgeInput`] for a NaN edge, a
+/// zero or non-finite `vp`, or an up direction along the optical axis.
+pub fn edge_ray_tilted(
+    edge: &VerticalEdge,
+    camera: &Camera,
+    vp: &[f64; 3],
+) -> Result<UncertainLocation> {
+    camera.validate()?;
+    let fp = camera.focal_length_pixels();
+    let (cx, cy) = (camera.sensor.cx, camera.sensor.cy);
+    let k = Matrix3::new(fp.x, 0.0, cx, 0.0, fp.y, cy, 0.0, 0.0, 1.0);
+    let bad = VisionError::NonFiniteEdgeInput {
+        what: "vanishing point or edge line",
+    };
+    let kinv = k.try_inverse().ok_or(VisionError::NonFiniteEdgeInput {
+        what: "camera intrinsics",
+    })?;
+    let mut d = kinv * Vector3::from(*vp);
+    let dn = d.norm();
+    if !(dn.is_finite() && dn > 0.0) {
+        return Err(bad);
+    }
+    d /= dn;
+    if d.y > 0.0 {
+        d = -d;
+    }
+    if d.z.abs() > 0.999 {
+        return Err(bad);
+    }
+    let (a, b, v0) = (edge.line_column, edge.line_slope, edge.line_row);
+    if !(a.is_finite() && b.is_finite() && v0.is_finite()) {
+        return Err(bad);
+    }
+    let theta = tilted_bearing(&k, &d, a, b, v0);
+    // σθ² = gᵀ C g, g = ∂θ/∂(a, b) by central differences
+    let (ha, hb) = (1e-3, 1e-6);
+    let g = Vector2::new(
+        (tilted_bearing(&k, &d, a + ha, b, v0) - tilted_bearing(&k, &d, a - ha, b, v0))
+            / (2.0 * ha),
+        (tilted_bearing(&k, &d, a, b + hb, v0) - tilted_bearing(&k, &d, a, b - hb, v0))
+            / (2.0 * hb),
+    );
+    let c = nalgebra::Matrix2::from_row_slice(&edge.line_cov);
+    let var = (g.transpose() * c * g)[(0, 0)].max(0.0);
+    if !(theta.is_finite() && var.is_finite()) {
+        return Err(bad);
+    }
+    let cov = DMatrix::from_row_slice(2, 2, &[0.0, 0.0, 0.0, var]);
+    Ok(UncertainLocation::centered(
+        Location::new(0.0, 0.0, theta),
+        EntityKind::Edge,
+        cov,
+    )?)
 }

@@ -97,8 +97,8 @@ fn with_image_index(e: VisionError, k: usize) -> VisionError {
 /// report per view, outlier-view flags and parameter standard deviations.
 ///
 /// # Errors
-/// [`VisionError::TooFewObservations`] without images (or, with `skip_failed`, without a
-/// single detection); the first detection error (with the image index) unless
+/// [`VisionError::TooFewObservations`] without images; with `skip_failed`,
+/// [`VisionError::TargetFoundNowhere`] without a single detection; the first detection error (with the image index) unless
 /// `skip_failed`; the calibration's errors.
 ///
 /// # Example
@@ -149,10 +149,11 @@ pub fn calibrate(
         }
     }
     if detections.is_empty() {
-        return Err(VisionError::TooFewObservations {
-            what: "images with the target found",
-            found: 0,
-            needed: 1,
+        // only reached with `skip_failed` (otherwise the first failure was returned)
+        let reason = rejected.first().map(|(_, r)| r.clone()).unwrap_or_default();
+        return Err(VisionError::TargetFoundNowhere {
+            images: images.len(),
+            reason,
         });
     }
     let views: Vec<CalibrationPoints> = detections
