@@ -315,6 +315,13 @@ fn cases(tmp: &Path) -> Vec<Case> {
             &ps,
         );
     }
+    for bad in ["--max-range=0", "--max-range=nan", "--max-range=0.01"] {
+        add(
+            &format!("segment --carmen {bad}"),
+            &["segment", "--carmen", &gl, bad],
+            "--max-range",
+        );
+    }
     // ---------------------------------------------------------------- MRCLAM
     let mr_src = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/data/mrclam"));
     let mr_variant = |name: &str, file: &str, edit: &dyn Fn(&str) -> String| -> PathBuf {

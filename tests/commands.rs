@@ -48,7 +48,7 @@ fn segment_carmen_log() {
         t.path(),
     );
     let j = json(&t.path().join("segments.json"));
-    assert_eq!(j["format"], "cps-segments/1");
+    assert_eq!(j["format"], "cps-segments/2");
     let scans = j["scans"].as_array().unwrap();
     assert_eq!(scans.len(), 10);
     let total: usize = scans
@@ -270,5 +270,52 @@ fn calibrate_simulated_dataset_recovers_the_true_cameras() {
         assert!(f(&v["rotation"]).abs() < 1e-3);
         assert!(f(&c["report"]["distorted"]["rms"]) < 0.5);
         assert!(out.join(format!("camera-{name}.json")).is_file());
+    }
+}
+
+#[test]
+fn segment_max_range_override_and_pretty_output() {
+    let t = tempfile::tempdir().unwrap();
+    let log = data("laser/mit-csail-first300.clf.gz");
+    let (a, b) = (t.path().join("a"), t.path().join("b"));
+    run_ok(&["segment", "--carmen", &log, "--max-scans", "5"], &a);
+    run_ok(
+        &[
+            "segment",
+            "--carmen",
+            &log,
+            "--max-scans",
+            "5",
+            "--max-range",
+            "3",
+            "--pretty",
+        ],
+        &b,
+    );
+    let (ta, tb) = (
+        std::fs::read_to_string(a.join("segments.json")).unwrap(),
+        std::fs::read_to_string(b.join("segments.json")).unwrap(),
+    );
+    // Compact by default, indented with --pretty.
+    assert_eq!(ta.trim_end().lines().count(), 1);
+    assert!(tb.lines().count() > 100);
+    let (ja, jb): (Value, Value) = (
+        serde_json::from_str(&ta).unwrap(),
+        serde_json::from_str(&tb).unwrap(),
+    );
+    for (sa, sb) in ja["scans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(jb["scans"].as_array().unwrap())
+    {
+        // Readings of 3 m or more are no returns with --max-range 3.
+        assert!(sb["no_return"].as_u64().unwrap() > sa["no_return"].as_u64().unwrap());
+        for seg in sb["segments"].as_array().unwrap() {
+            let s = seg["support"].as_array().unwrap();
+            assert!(
+                s[0].as_u64().unwrap() <= s[1].as_u64().unwrap() && s[1].as_u64().unwrap() < 361
+            );
+        }
     }
 }

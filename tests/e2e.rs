@@ -10,7 +10,7 @@ use cps::experiments::monocular_eif::{self, MonocularEifOptions};
 use cps_dataset::Dataset;
 
 /// The default dataset (built-in lab scenario, seed 1), generated once per test binary.
-fn dataset() -> &'static (PathBuf, Dataset) {
+pub(crate) fn dataset() -> &'static (PathBuf, Dataset) {
     static DS: OnceLock<(PathBuf, Dataset)> = OnceLock::new();
     DS.get_or_init(|| {
         let dir = std::env::temp_dir().join(format!("cps-e2e-{}", std::process::id()));
@@ -96,12 +96,13 @@ const MONOCULAR: Bounds = Bounds {
     min_nees: 1.2,
 };
 
-/// Measured: RMS 0.0064 m / 0.083°, final 0.0014 m, mean NEES 1.83.
+/// Measured: RMS 0.0042 m / 0.051°, final 0.0010 m, mean NEES 1.29 (walls fitted across
+/// spurious returns since cps-segments/2; before: 0.0064 m / 0.083°, 0.0014 m, 1.83).
 const LASER: Bounds = Bounds {
-    rms_pos: 0.013,
-    rms_hdg_deg: 0.17,
-    final_pos: 0.003,
-    min_nees: 0.9,
+    rms_pos: 0.009,
+    rms_hdg_deg: 0.11,
+    final_pos: 0.002,
+    min_nees: 0.6,
 };
 
 #[test]
@@ -150,15 +151,16 @@ fn laser_ekf_meets_the_accuracy_goals() {
     let e = evaluate(&r.estimates).unwrap();
     assert_goals("laser EKF", &e, &LASER);
     let errs = map_errors(&r.map, &ds.map.walls);
-    // Measured: 48 segments, endpoint distance RMS 5.8 mm, max 13.1 mm, max angle 0.61°.
-    assert!(errs.len() >= 40, "map too small: {}", errs.len());
+    // Measured: 39 segments (48 before walls were fitted across spurious returns).
+    assert!(errs.len() >= 32, "map too small: {}", errs.len());
     let rms =
         (errs.iter().map(|m| m.distance * m.distance).sum::<f64>() / errs.len() as f64).sqrt();
     eprintln!(
         "laser map: {} segments, RMS of the largest endpoint distances {rms:.4} m",
         errs.len()
     );
-    assert!(rms <= 0.012, "map endpoint RMS {rms} m");
+    // Measured 4.9 mm.
+    assert!(rms <= 0.010, "map endpoint RMS {rms} m");
     for m in &errs {
         assert!(m.wall.is_some(), "map segment {} matches no wall", m.index);
         assert!(

@@ -5,10 +5,13 @@
 //! `FLASER` and `ROBOTLASER1` scans become steps (`RAWLASER*` scans carry no pose and are
 //! skipped); `ODOM`, `PARAM` and unknown messages are not used. FLASER lines give no angles:
 //! the CARMEN convention is used, beam 0 at −fov/2 (robot's right), counter-clockwise,
-//! resolution fov/(n−1) for n = 181, 361 and fov/n for n = 180, 360. A reading at or above
-//! [`CarmenImportOptions::max_range`] (FLASER; ROBOTLASER1 states its own) is "no return"
-//! (81.83/81.91 m in these logs, 50 m in ACES), so that [`LaserSensor::is_valid_range`]
-//! drops it.
+//! resolution fov/(n−1) for n = 181, 361 and fov/n for n = 180, 360 (or the log's
+//! `PARAM laser_front_laser_resolution` / `laser_front_laser_fov`). A reading at or above the
+//! maximum range is "no return" (81.83/81.91 m in these logs, 50 m in ACES, 8.000 m on an 8 m
+//! scanner), so that [`LaserSensor::is_valid_range`] drops it. The maximum range is
+//! ROBOTLASER1's own field; for FLASER the log's `PARAM laser_front_laser_max` (or
+//! `robot_front_laser_max`), else [`CarmenImportOptions::max_range`] (see
+//! [`cps_laser::carmen`]).
 //!
 //! One step per laser scan. The odometric location is the log's odometry pose; the true
 //! (reference) location comes from [`CarmenReference`].
@@ -64,8 +67,9 @@ pub struct CarmenImportOptions {
     pub name: String,
     /// Field of view of FLASER scans (rad, > 0). Default π.
     pub flaser_fov: f64,
-    /// "No return" threshold of FLASER scans (m): readings `≥ max_range` are invalid.
-    /// Default 50 m (as `cps-laser`), below the logs' no-return values 81.83/81.91 m.
+    /// "No return" threshold of FLASER scans when the log's PARAM lines state none (m):
+    /// readings `≥ max_range` are invalid. Default 50 m (as `cps-laser`), below the logs'
+    /// no-return values 81.83/81.91 m.
     pub max_range: f64,
     /// Minimum valid range (m). Default 0.02 m.
     pub min_range: f64,
@@ -547,6 +551,16 @@ mod tests {
         assert!((start + pi / 2.0).abs() < 1e-15 && (inc - pi / 360.0).abs() < 1e-15);
         assert!((maxr - 50.0).abs() < 1e-15);
         assert!((x_rs.x - 0.25).abs() < 1e-15);
+    }
+
+    #[test]
+    fn flaser_max_range_from_the_logs_param_lines() {
+        // An 8 m scanner whose no-return code is 8.000: the PARAM line makes it invalid.
+        let text =
+            "PARAM laser_front_laser_max 8.0 h 0\nFLASER 3 1.0 8.0 2.0 0 0 0 0 0 0 1.5 h 0.5\n";
+        let log = log(text).unwrap();
+        let (_, _, _, maxr, _) = log.scans[0].geometry;
+        assert!((maxr - 8.0).abs() < 1e-15);
     }
 
     #[test]

@@ -1,5 +1,7 @@
-//! Segmentation speed: one 361-beam scan of a cluttered room (single-threaded), and a whole
-//! real log (300 MIT CSAIL scans) sequentially and in parallel with rayon.
+//! Segmentation speed: one 361-beam scan of a cluttered room (single-threaded), the scans of
+//! the synthetic test set (`cps_laser::testset`: doors, boxes, pillars, spurious returns,
+//! mixed pixels, 8 m scanners with no-return arcs), reading the test set back from a CARMEN
+//! log, and a whole real log (300 MIT CSAIL scans) sequentially and in parallel with rayon.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 #[path = "../tests/common/mod.rs"]
@@ -50,6 +52,34 @@ fn bench(c: &mut Criterion) {
             for s in &scans {
                 black_box(s.points_into(&mut pts).unwrap());
             }
+        })
+    });
+    g.finish();
+
+    let ts = cps_laser::testset::generate(101, 256);
+    let ts_scans: Vec<_> = ts.iter().map(|t| t.scan.clone()).collect();
+    let mut g = c.benchmark_group("testset_seed101_256_scans");
+    g.throughput(Throughput::Elements(ts_scans.len() as u64));
+    g.bench_function("segment_single_thread", |b| {
+        b.iter(|| {
+            for s in &ts_scans {
+                seg.segment_into(black_box(s), &mut out).unwrap();
+            }
+        })
+    });
+    let sick: Vec<&cps_laser::testset::TruthScan> = ts
+        .iter()
+        .filter(|t| t.scanner == cps_laser::testset::Scanner::Sick)
+        .collect();
+    let mut text = Vec::new();
+    cps_laser::testset::write_carmen(&sick, &mut text).unwrap();
+    g.throughput(Throughput::Elements(sick.len() as u64));
+    g.bench_function("read_carmen_text_361_beams", |b| {
+        b.iter(|| {
+            let n = cps_laser::carmen::CarmenReader::new(black_box(&text[..]))
+                .lasers()
+                .count();
+            black_box(n)
         })
     });
     g.finish();

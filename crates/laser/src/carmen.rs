@@ -17,10 +17,24 @@
 //! Other messages (NEFF, SYNC, TRUEPOS, RLASER, …) are skipped. FLASER carries no angles: by
 //! convention it spans [`CarmenOptions::flaser_fov`] (180°) counter-clockwise from −fov/2,
 //! with resolution fov/(n−1) for n = 181 or 361 and fov/n for n = 180 or 360 (the CARMEN
-//! default, first beam at −90°). Its maximum range is not in the log:
-//! [`CarmenOptions::flaser_max_range`] (default 50 m) makes the logs' "no return" values
-//! (81.83, 81.91, and ACES's 50.0) invalid. `PARAM robot_frontlaser_offset` (m, forward)
-//! sets the sensor location of the FLASER scans that follow it.
+//! default, first beam at −90°).
+//!
+//! **Maximum range and "no return".** A scanner reports "no return" with a code at or above
+//! its maximum range (a SICK LMS in cm mode 81.83 or 81.91 m, an 8 m scanner 8.000 m); such
+//! readings, like zero and negative ones, are dropped before segmentation and counted
+//! ([`crate::DropCounts`]). The maximum range of a scan is, first match wins:
+//!
+//! 1. [`CarmenOptions::max_range`] (a user's override, e.g. `cps segment --max-range`);
+//! 2. for ROBOTLASER1 / RAWLASER, the message's own `max_range` field;
+//! 3. for FLASER, the latest `PARAM laser_front_laser_max` (or `…_max_range`) before the
+//!    scan, else `PARAM robot_front_laser_max`;
+//! 4. [`CarmenOptions::flaser_max_range`] (default 50 m, below the SICK cm-mode codes).
+//!
+//! `PARAM laser_front_laser_resolution` (degrees) and `laser_front_laser_fov` (degrees, or
+//! radians when ≤ 2π) set the FLASER beam spacing and field of view when they are consistent
+//! with the beam count; `laser_front_laser_type` is kept ([`FrontLaserParams`]).
+//! `PARAM robot_frontlaser_offset` (m, forward) sets the sensor location of the FLASER scans
+//! that follow it.
 //!
 //! Written by hand because no maintained Rust crate reads CARMEN logs; gzip input is decoded
 //! with `flate2`.
@@ -41,9 +55,12 @@ use crate::{LaserError, Result};
 pub struct CarmenOptions {
     /// Field of view of FLASER scans (rad, > 0). Default π.
     pub flaser_fov: f64,
-    /// Maximum range of FLASER scans (m): readings at or beyond it are "no return".
-    /// Default 50.0.
+    /// Maximum range of FLASER scans when the log states none (m, > `min_range`): readings
+    /// at or beyond it are "no return". Default 50.0.
     pub flaser_max_range: f64,
+    /// Maximum range of every scan, overriding the log's PARAM lines and ROBOTLASER1's own
+    /// field (m, > `min_range`, finite). Default `None` (use the log's).
+    pub max_range: Option<f64>,
     /// Minimum valid range of every scan (m). Default 0.02.
     pub min_range: f64,
     /// Noise model given to every scan. Default: [`NoiseModel::default`].
@@ -55,10 +72,52 @@ impl Default for CarmenOptions {
         Self {
             flaser_fov: std::f64::consts::PI,
             flaser_max_range: 50.0,
+            max_range: None,
             min_range: 0.02,
             noise: NoiseModel::default(),
         }
     }
+}
+
+impl CarmenOptions {
+    /// Checks the options against their documented ranges.
+    ///
+    /// # Errors
+    /// [`LaserError::InvalidScanParameter`] naming the first offending field.
+    pub fn validate(&self) -> Result<()> {
+        let bad =
+            |name: &'static str, value: f64| Err(LaserError::InvalidScanParameter { name, value });
+        if !(self.min_range.is_finite() && self.min_range >= 0.0) {
+            return bad("min_range", self.min_range);
+        }
+        if !(self.flaser_fov.is_finite() && self.flaser_fov > 0.0) {
+            return bad("flaser_fov", self.flaser_fov);
+        }
+        if !(self.flaser_max_range.is_finite() && self.flaser_max_range > self.min_range) {
+            return bad("flaser_max_range", self.flaser_max_range);
+        }
+        if let Some(m) = self.max_range
+            && !(m.is_finite() && m > self.min_range)
+        {
+            return bad("max_range", m);
+        }
+        Ok(())
+    }
+}
+
+/// What the log's `PARAM` lines said about the front laser (the FLASER scanner) so far.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FrontLaserParams {
+    /// `laser_front_laser_max` / `laser_front_laser_max_range` (m).
+    pub laser_max: Option<f64>,
+    /// `robot_front_laser_max` (m).
+    pub robot_max: Option<f64>,
+    /// `laser_front_laser_resolution` (rad; the log gives degrees).
+    pub resolution: Option<f64>,
+    /// `laser_front_laser_fov` (rad; the log gives degrees, or radians when ≤ 2π).
+    pub fov: Option<f64>,
+    /// `laser_front_laser_type` (e.g. `LMS`, `PLS`).
+    pub scanner_type: Option<String>,
 }
 
 /// Which laser message a scan came from.
@@ -148,6 +207,7 @@ pub struct CarmenReader<R> {
     buf: String,
     options: CarmenOptions,
     frontlaser_offset: f64,
+    front: FrontLaserParams,
     failed: bool,
 }
 
@@ -192,8 +252,23 @@ impl<R: BufRead> CarmenReader<R> {
             buf: String::new(),
             options,
             frontlaser_offset: 0.0,
+            front: FrontLaserParams::default(),
             failed: false,
         }
+    }
+
+    /// What the `PARAM` lines read so far said about the front laser.
+    pub fn front_laser(&self) -> &FrontLaserParams {
+        &self.front
+    }
+
+    /// The maximum range of the next FLASER scan (see the module docs).
+    pub fn flaser_max_range(&self) -> f64 {
+        self.options
+            .max_range
+            .or(self.front.laser_max)
+            .or(self.front.robot_max)
+            .unwrap_or(self.options.flaser_max_range)
     }
 
     /// Only the laser records (other records are consumed and dropped).
@@ -247,11 +322,16 @@ impl<R: BufRead> CarmenReader<R> {
                 let x_wr = p.pose(2 + n)?;
                 let odo = p.pose(2 + n + 3)?;
                 let (ipc, logger) = p.timestamps(2 + n + 6);
-                let fov = self.options.flaser_fov;
-                let inc = if n == 180 || n == 360 {
+                let fov = self.front.fov.unwrap_or(self.options.flaser_fov);
+                let conventional = if n == 180 || n == 360 {
                     fov / n as f64
                 } else {
                     fov / (n.max(2) - 1) as f64
+                };
+                // The logged resolution, when the beams fit into the field of view with it.
+                let inc = match self.front.resolution {
+                    Some(r) if (n.max(2) - 1) as f64 * r <= fov * (1.0 + 1e-6) + 1e-9 => r,
+                    _ => conventional,
                 };
                 let scan = Scan {
                     angles: BeamAngles::Uniform {
@@ -260,7 +340,7 @@ impl<R: BufRead> CarmenReader<R> {
                     },
                     ranges,
                     min_range: self.options.min_range,
-                    max_range: self.options.flaser_max_range,
+                    max_range: self.flaser_max_range(),
                     x_rs: Location::new(self.frontlaser_offset, 0.0, 0.0),
                     noise: self.options.noise,
                 };
@@ -323,8 +403,26 @@ impl<R: BufRead> CarmenReader<R> {
             "PARAM" => {
                 p.need(3)?;
                 let (pname, value) = (toks[1].to_string(), toks[2].to_string());
-                if pname == "robot_frontlaser_offset" {
-                    self.frontlaser_offset = p.float(2)?;
+                let positive = |p: &Fields<'_>| -> Result<f64> {
+                    let v = p.finite(2)?;
+                    if v > 0.0 { Ok(v) } else { Err(p.bad(2)) }
+                };
+                match pname.as_str() {
+                    "robot_frontlaser_offset" => self.frontlaser_offset = p.finite(2)?,
+                    "laser_front_laser_max" | "laser_front_laser_max_range" => {
+                        self.front.laser_max = Some(positive(&p)?);
+                    }
+                    "robot_front_laser_max" => self.front.robot_max = Some(positive(&p)?),
+                    "laser_front_laser_resolution" => {
+                        self.front.resolution = Some(positive(&p)?.to_radians());
+                    }
+                    "laser_front_laser_fov" => {
+                        let v = positive(&p)?;
+                        let tau = std::f64::consts::TAU;
+                        self.front.fov = Some(if v <= tau + 1e-6 { v } else { v.to_radians() });
+                    }
+                    "laser_front_laser_type" => self.front.scanner_type = Some(value.clone()),
+                    _ => {}
                 }
                 Ok(Some(CarmenRecord::Param {
                     line,
@@ -366,10 +464,10 @@ impl<R: BufRead> CarmenReader<R> {
             },
             ranges,
             min_range: self.options.min_range,
-            max_range: if max_range > self.options.min_range {
-                max_range
-            } else {
-                self.options.flaser_max_range
+            max_range: match self.options.max_range {
+                Some(m) => m,
+                None if max_range.is_finite() && max_range > self.options.min_range => max_range,
+                None => self.options.flaser_max_range,
             },
             x_rs: Location::identity(),
             noise: self.options.noise,
@@ -591,6 +689,69 @@ mod tests {
         assert_eq!(l.len(), 2);
         assert_relative_eq!(l[0].odometry.unwrap().x, 1.0);
         assert_relative_eq!(l[1].odometry.unwrap().y, 4.0);
+    }
+
+    #[test]
+    fn max_range_from_params_robotlaser_and_override() {
+        let log = "FLASER 3 1.0 8.0 49.0 0 0 0 0 0 0\n\
+                   PARAM robot_front_laser_max 50 h 0\n\
+                   PARAM laser_front_laser_max 8.0 h 0\n\
+                   PARAM laser_front_laser_resolution 1.0 h 0\n\
+                   PARAM laser_front_laser_fov 180 h 0\n\
+                   PARAM laser_front_laser_type LMS h 0\n\
+                   FLASER 3 1.0 8.0 7.99 0 0 0 0 0 0\n\
+                   ROBOTLASER1 0 -1.5 3.0 0.5 20.0 0.01 0 3 1.0 25.0 20.0 0 \
+                   0 0 0 0 0 0 0 0 0 0 0\n";
+        let lasers = |o: CarmenOptions| -> Vec<LaserRecord> {
+            CarmenReader::with_options(log.as_bytes(), o)
+                .lasers()
+                .collect::<Result<_>>()
+                .unwrap()
+        };
+        let l = lasers(CarmenOptions::default());
+        // Before the PARAM lines: the default 50 m.
+        assert_relative_eq!(l[0].scan.max_range, 50.0);
+        assert_eq!(l[0].scan.valid_count(), 3);
+        // laser_front_laser_max wins over robot_front_laser_max; 8.000 is "no return".
+        assert_relative_eq!(l[1].scan.max_range, 8.0);
+        assert_eq!(l[1].scan.valid_count(), 2);
+        let BeamAngles::Uniform { start, increment } = l[1].scan.angles else {
+            panic!()
+        };
+        assert_relative_eq!(increment, 1f64.to_radians(), epsilon = 1e-12);
+        assert_relative_eq!(start, -std::f64::consts::FRAC_PI_2, epsilon = 1e-12);
+        // ROBOTLASER1 states its own (20 m): 25 and 20 are no returns.
+        assert_relative_eq!(l[2].scan.max_range, 20.0);
+        assert_eq!(l[2].scan.valid_count(), 1);
+        // The override wins everywhere.
+        let l = lasers(CarmenOptions {
+            max_range: Some(30.0),
+            ..Default::default()
+        });
+        assert!(l.iter().all(|r| (r.scan.max_range - 30.0).abs() < 1e-12));
+        assert_eq!(l[2].scan.valid_count(), 3);
+        let mut r = CarmenReader::new(log.as_bytes());
+        for _ in r.by_ref() {}
+        assert_eq!(r.front_laser().scanner_type.as_deref(), Some("LMS"));
+        assert_relative_eq!(r.front_laser().fov.unwrap(), std::f64::consts::PI);
+        // A bad value is an error naming the line and field.
+        let e = read("PARAM laser_front_laser_max -8 h 0\n");
+        assert!(matches!(
+            e[0],
+            Err(LaserError::BadField {
+                line: 1,
+                field: 2,
+                ..
+            })
+        ));
+        assert!(
+            CarmenOptions {
+                max_range: Some(0.0),
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
+        );
     }
 
     #[test]

@@ -255,12 +255,20 @@ impl Scan {
     /// # Errors
     /// As [`Scan::validate`].
     pub fn points_into(&self, out: &mut Vec<ScanPoint>) -> Result<usize> {
+        self.points_counted(out).map(|d| d.total())
+    }
+
+    /// As [`Scan::points_into`], returning the dropped beams by reason.
+    ///
+    /// # Errors
+    /// As [`Scan::validate`].
+    pub fn points_counted(&self, out: &mut Vec<ScanPoint>) -> Result<DropCounts> {
         self.validate()?;
         out.clear();
         out.reserve(self.ranges.len());
         let (sp, cp) = self.x_rs.phi.sin_cos();
         let (ox, oy) = (self.x_rs.x, self.x_rs.y);
-        let mut dropped = 0usize;
+        let mut dropped = DropCounts::default();
         match &self.angles {
             BeamAngles::Uniform { start, increment } => {
                 // Rotate the beam direction incrementally (one sin_cos per scan, not per beam);
@@ -274,7 +282,7 @@ impl Scan {
                     if self.is_valid_range(r) {
                         out.push(self.make_point(i, r, start + i as f64 * increment, c, s, ox, oy));
                     } else {
-                        dropped += 1;
+                        dropped.count(r, self.max_range);
                     }
                     let cn = c * cd - s * sd;
                     s = s * cd + c * sd;
@@ -288,7 +296,7 @@ impl Scan {
                         let (s, c) = (sp * ct + cp * st, cp * ct - sp * st);
                         out.push(self.make_point(i, r, t, c, s, ox, oy));
                     } else {
-                        dropped += 1;
+                        dropped.count(r, self.max_range);
                     }
                 }
             }
@@ -315,6 +323,35 @@ impl Scan {
             bearing: t,
             pos: Vector2::new(ox + r * c, oy + r * s),
             cov: self.noise.point_covariance(r, c, s),
+        }
+    }
+}
+
+/// The invalid beams of a scan, by reason (see [`Scan::is_valid_range`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DropCounts {
+    /// Readings at or beyond the maximum range (including +∞): the scanner's "no return".
+    pub no_return: usize,
+    /// Readings below the minimum range (zero and negative readings included).
+    pub too_short: usize,
+    /// NaN readings.
+    pub not_a_number: usize,
+}
+
+impl DropCounts {
+    /// All dropped beams.
+    pub fn total(&self) -> usize {
+        self.no_return + self.too_short + self.not_a_number
+    }
+
+    #[inline]
+    fn count(&mut self, r: f64, max_range: f64) {
+        if r.is_nan() {
+            self.not_a_number += 1;
+        } else if r >= max_range {
+            self.no_return += 1;
+        } else {
+            self.too_short += 1;
         }
     }
 }
@@ -370,6 +407,13 @@ mod tests {
         let mut v = Vec::new();
         assert_eq!(s.points_into(&mut v).unwrap(), 5);
         assert_eq!(v[1].beam, 6);
+        let d = s.points_counted(&mut v).unwrap();
+        assert_eq!((d.no_return, d.too_short, d.not_a_number), (3, 1, 1));
+        // An 8 m scanner whose no-return code is 8.000: the code itself is dropped.
+        let s =
+            Scan::uniform(0.0, 0.01, vec![7.999, 8.0, 8.0, -1.0, 0.0]).with_range_limits(0.02, 8.0);
+        let d = s.points_counted(&mut v).unwrap();
+        assert_eq!((v.len(), d.no_return, d.too_short), (1, 2, 2));
     }
 
     #[test]

@@ -32,12 +32,35 @@
 //! 5. **Merge** of adjacent pieces of one group when the χ² test on their (ρ, α) difference,
 //!    `Δᵀ (C₁ + C₂)⁻¹ Δ < χ²₂(merge_confidence)`, passes and the merged fit needs no split.
 //!    End points that lie more than [`SegmentationOptions::trim_sigmas`] from their line are
-//!    trimmed (corner vertices, mixed pixels).
-//! 6. **Segments** as SPmodel edges relative to the robot (Castellanos et al. 1999 §2.3):
-//!    the reference at the midpoint of the projected extreme points, x axis along the
-//!    segment, `C_E` of `p = (dy, dφ)` from `C(ρ, α)` by `(dy, dφ) = (−dρ + t dα, dα)`.
-//! 7. **Corners** at the intersection of consecutive segments meeting at more than
-//!    [`SegmentationOptions::corner_min_angle`]; **door frames** at a segment end that is a
+//!    trimmed from the fit (corner vertices, mixed pixels). The segment's *extent* is then
+//!    widened again over the neighbouring points of its group within
+//!    [`SegmentationOptions::extend_sigmas`] of the line (`σ²` = the point's variance across
+//!    the line plus the line's own there), without refitting.
+//! 6. **Fit across occluders** (outlier-tolerant segmentation): an isolated return in front
+//!    of a wall (dust, a mixed pixel) or anything nearer the sensor (a box, a pillar) breaks
+//!    the wall into two groups. Two segments — the second one of the next four — are one wall
+//!    when their lines pass the χ² merge test and every point between them lies in front of
+//!    the merged line by more than `max(door_min_depth, 3σ)`, with no dropped beam between
+//!    (a gap of no returns is not explained by anything nearer). Points on the wall's line
+//!    between two occluders block the bridge: allowing them bridged door leaves set back 3 cm
+//!    (within the gate) and raised the mean NEES of the cluttered-room segments to 3.4. The wall is refitted on the
+//!    points of both sides; the points between become its [`LineSegment::outliers`] (the
+//!    nearer segments among them stay their own segments). Repeated, so a wall with several
+//!    spurious returns is one segment. A door leaf set back behind its wall is not in front
+//!    and is never bridged.
+//! 7. **Segments** as SPmodel edges relative to the robot (Castellanos et al. 1999 §2.3):
+//!    the reference at the midpoint of the extent, x axis along the segment,
+//!    `C_E` of `p = (dy, dφ)` from `C(ρ, α)` by `(dy, dφ) = (−dρ + t dα, dα)`.
+//! 8. **Corners** at the intersection `p` of neighbouring segments meeting at more than
+//!    [`SegmentationOptions::corner_min_angle`], even when their ends were trimmed back: the
+//!    points between the two segments must be contiguous (no missing beam) and each within
+//!    `extend_sigmas` of one of the two lines, `p` must be seen between the last point of
+//!    the first and the first point of the second (within 3 beam spacings plus 3σ of `p`),
+//!    and no farther from either end than the ends are apart plus
+//!    [`SegmentationOptions::corner_max_distance`] (across a breakpoint with nothing between,
+//!    within `corner_max_distance` of both ends). Both segments are then extended to `p`.
+//!    The corner's covariance is the first-order propagation of the two lines' (ρ, α)
+//!    covariances through the intersection. **Door frames** at a segment end that is a
 //!    visible vertical edge: followed by a gap (no return), by farther points (a range jump
 //!    outward, e.g. an open door), or by a parallel segment set back behind it (a closed
 //!    door leaf). Both are point entities with covariance.
@@ -56,7 +79,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ChiSquared, ContinuousCDF};
 
-use crate::scan::{NoiseModel, Scan, ScanPoint};
+use crate::scan::{DropCounts, NoiseModel, Scan, ScanPoint};
 use crate::{LaserError, Result};
 
 /// Every threshold of the segmentation, with its unit. `Default` fits a SICK LMS-200 class
@@ -94,9 +117,14 @@ pub struct SegmentationOptions {
     /// corner does. The step test gets no slack.
     /// Default 2.
     pub merge_slack: f64,
-    /// End points farther than this many σ from their line are trimmed (dimensionless, > 0).
-    /// Default 3.
+    /// End points farther than this many σ from their line are trimmed from the fit
+    /// (dimensionless, > 0; σ² = the point's variance across the line). Default 2.
     pub trim_sigmas: f64,
+    /// Gate of a point explained by a line (dimensionless, > 0; σ² = the point's variance
+    /// across the line plus the line's own there): a segment's extent is widened over the
+    /// neighbouring points within it (not refitted), and a corner needs every point between
+    /// its two walls within it of one of them. Default 3.
+    pub extend_sigmas: f64,
     /// Largest angle between a beam and the normal of the segment it supports (rad, in
     /// (0, π/2]): points seen more obliquely are trimmed from the segment's ends. At grazing
     /// incidence the breakpoint test selects points by their range error, which biases the
@@ -104,7 +132,7 @@ pub struct SegmentationOptions {
     pub max_incidence: f64,
     /// Fewest points in a segment (≥ 2). Default 10.
     pub min_points: usize,
-    /// Shortest segment (m, ≥ 0). Default 0.1.
+    /// Shortest segment (m, ≥ 0). Default 0.2.
     pub min_length: f64,
     /// Reweighting iterations of the weighted line fit (0–10). Default 1 (a second pass changes
     /// nothing measurable).
@@ -133,6 +161,7 @@ impl Default for SegmentationOptions {
             merge_confidence: 0.99,
             merge_slack: 2.0,
             trim_sigmas: 2.0,
+            extend_sigmas: 3.0,
             max_incidence: 80f64.to_radians(),
             min_points: 10,
             min_length: 0.2,
@@ -196,6 +225,9 @@ impl SegmentationOptions {
         if !in_open(self.trim_sigmas, 0.0, f64::INFINITY) {
             return bad("trim_sigmas", self.trim_sigmas);
         }
+        if !in_open(self.extend_sigmas, 0.0, f64::INFINITY) {
+            return bad("extend_sigmas", self.extend_sigmas);
+        }
         if !(self.max_incidence > 0.0 && self.max_incidence <= FRAC_PI_2) {
             return bad("max_incidence", self.max_incidence);
         }
@@ -231,18 +263,26 @@ pub struct LineSegment {
     /// The supporting line `q·(cos α, sin α) = ρ` in the robot frame with the covariance of
     /// `(ρ, α)`, normalised to `ρ ≥ 0`.
     pub line: Line,
-    /// Index of the first supporting point in [`ScanFeatures::points`].
+    /// Index of the first supporting point in [`ScanFeatures::points`] (the valid points,
+    /// not the beams: they differ once readings are dropped).
     pub first: usize,
-    /// Index of the last supporting point (inclusive); the support is `first..=last`.
+    /// Index of the last supporting point (inclusive); the support is `first..=last`, less
+    /// the [`LineSegment::outliers`].
     pub last: usize,
+    /// Beam numbers (indices into [`Scan::ranges`]) of the first and last supporting points.
+    pub beams: [usize; 2],
+    /// Indices into [`ScanFeatures::points`] of the points inside `first..=last` that are not
+    /// part of the fit: isolated returns in front of the wall (dust, a mixed pixel, a thin
+    /// occluder) across which the wall was fitted. Empty for most segments.
+    pub outliers: Vec<usize>,
     /// Σ of the squared normalised residuals of the supporting points (≈ χ² with n − 2 dof).
     pub chi2: f64,
 }
 
 impl LineSegment {
-    /// Number of supporting points.
+    /// Number of supporting points (the outliers inside the span excluded).
     pub fn num_points(&self) -> usize {
-        self.last + 1 - self.first
+        self.last + 1 - self.first - self.outliers.len()
     }
 
     /// Endpoints in the robot frame, in beam order.
@@ -302,6 +342,8 @@ pub struct ScanFeatures {
     pub beams: usize,
     /// Number of invalid beams dropped (NaN, ±∞, below min range, at or beyond max range).
     pub dropped: usize,
+    /// The dropped beams by reason (no return, too short, NaN).
+    pub drops: DropCounts,
     /// The valid beams as points in the robot frame, in beam order.
     pub points: Vec<ScanPoint>,
     /// Wall segments, in beam order.
@@ -315,6 +357,7 @@ impl ScanFeatures {
     pub fn clear(&mut self) {
         self.beams = 0;
         self.dropped = 0;
+        self.drops = DropCounts::default();
         self.points.clear();
         self.segments.clear();
         self.features.clear();
@@ -425,6 +468,21 @@ impl Fit {
     fn cov(&self) -> Matrix2<f64> {
         Matrix2::new(self.c_rr, self.c_ra, self.c_ra, self.c_aa)
     }
+    /// Abscissa of the projection of `p` on the line.
+    #[inline]
+    fn abscissa(&self, p: &Vector2<f64>) -> f64 {
+        let (c, s) = self.normal();
+        -s * p.x + c * p.y
+    }
+    /// Whether point `q` lies within `k` σ of the line (σ² = the point's variance across
+    /// the line plus the line's own there).
+    #[inline]
+    fn explains(&self, q: &ScanPoint, k: f64) -> bool {
+        let (c, s) = self.normal();
+        let r = c * q.pos.x + s * q.pos.y - self.rho;
+        let v = var_normal(q, c, s) + self.var_across(self.abscissa(&q.pos)).max(0.0);
+        r * r <= k * k * v
+    }
     /// Variance across the line of the line's point at abscissa t.
     #[inline]
     fn var_across(&self, t: f64) -> f64 {
@@ -446,11 +504,14 @@ fn var_normal(p: &ScanPoint, c: f64, s: f64) -> f64 {
     (c * c * m[(0, 0)] + 2.0 * c * s * m[(0, 1)] + s * s * m[(1, 1)]).max(1e-12)
 }
 
-/// Weighted total least squares on `pts` (weights from the normal `alpha_w` if given):
-/// returns (α, ρ). One pass over the points, coordinates shifted by the first point.
+/// Weighted total least squares on the points of `pts` (weights from the normal `alpha_w`
+/// if given): returns (α, ρ). One pass over the points, coordinates shifted by `o`.
 #[inline]
-fn weighted_tls(pts: &[ScanPoint], alpha_w: Option<f64>) -> Option<(f64, f64)> {
-    let o = pts.first()?.pos;
+fn weighted_tls<'a, I: Iterator<Item = &'a ScanPoint>>(
+    pts: I,
+    o: Vector2<f64>,
+    alpha_w: Option<f64>,
+) -> Option<(f64, f64)> {
     let (cw, sw) = match alpha_w {
         Some(a) => {
             let (s, c) = a.sin_cos();
@@ -493,12 +554,39 @@ fn fit_line(pts: &[ScanPoint], s: usize, e: usize, iterations: usize) -> Option<
         return None;
     }
     let seg = &pts[s..=e];
-    let (mut alpha, mut rho) = weighted_tls(seg, None)?;
-    for _ in 0..iterations {
-        (alpha, rho) = weighted_tls(seg, Some(alpha))?;
+    fit_points(|| seg.iter(), s, e, iterations)
+}
+
+/// The weighted line fit of the points of several disjoint ranges `parts` (in beam order,
+/// inclusive): a wall seen on both sides of something nearer the sensor.
+fn fit_parts(pts: &[ScanPoint], parts: &[(usize, usize)], iterations: usize) -> Option<Fit> {
+    let (&(s, _), &(_, e)) = (parts.first()?, parts.last()?);
+    if e <= s || e >= pts.len() || parts.iter().any(|&(a, b)| b < a || b >= pts.len()) {
+        return None;
     }
-    let first = seg[0].pos;
-    let last = seg[seg.len() - 1].pos;
+    fit_points(
+        || parts.iter().flat_map(|&(a, b)| pts[a..=b].iter()),
+        s,
+        e,
+        iterations,
+    )
+}
+
+/// The fit of the points `mk()` yields (first `pts[s]`, last `pts[e]`).
+#[inline]
+fn fit_points<'a, I: Iterator<Item = &'a ScanPoint>>(
+    mk: impl Fn() -> I,
+    s: usize,
+    e: usize,
+    iterations: usize,
+) -> Option<Fit> {
+    let mut it = mk();
+    let first = it.next()?.pos;
+    let last = it.last()?.pos;
+    let (mut alpha, mut rho) = weighted_tls(mk(), first, None)?;
+    for _ in 0..iterations {
+        (alpha, rho) = weighted_tls(mk(), first, Some(alpha))?;
+    }
     let (sa, ca) = alpha.sin_cos();
     if -sa * (last.x - first.x) + ca * (last.y - first.y) < 0.0 {
         alpha += std::f64::consts::PI;
@@ -509,7 +597,7 @@ fn fit_line(pts: &[ScanPoint], s: usize, e: usize, iterations: usize) -> Option<
     // Information of (ρ, α): residual rᵢ = n·pᵢ − ρ, ∂r/∂ρ = −1, ∂r/∂α = tᵢ.
     let t_ref = -sa * first.x + ca * first.y;
     let (mut w, mut swt, mut swtt, mut chi2) = (0.0, 0.0, 0.0, 0.0);
-    for p in seg {
+    for p in mk() {
         let wi = 1.0 / var_normal(p, ca, sa);
         let t = -sa * p.pos.x + ca * p.pos.y - t_ref;
         let r = ca * p.pos.x + sa * p.pos.y - rho;
@@ -583,7 +671,7 @@ pub struct Segmenter {
     pieces: Vec<(usize, usize)>,
     fits: Vec<Fit>,
     merged: Vec<Fit>,
-    finals: Vec<(Fit, usize)>,
+    finals: Vec<Final>,
     prefix: Vec<f64>,
     /// (1/√k, 1/k) for k = 0..=30 (k = 0 unused).
     inv_sqrt: [(f64, f64); 31],
@@ -651,7 +739,8 @@ impl Segmenter {
     /// As [`Segmenter::segment`]; `out` is left cleared on error.
     pub fn segment_into(&mut self, scan: &Scan, out: &mut ScanFeatures) -> Result<()> {
         out.clear();
-        out.dropped = scan.points_into(&mut out.points)?;
+        out.drops = scan.points_counted(&mut out.points)?;
+        out.dropped = out.drops.total();
         out.beams = scan.len();
         let ScanFeatures {
             points,
@@ -683,15 +772,131 @@ impl Segmenter {
                     && f.e + 1 - f.s >= self.options.min_points
                     && f.t1 - f.t0 >= self.options.min_length
                 {
-                    self.finals.push((f, g));
+                    self.finals.push(Final {
+                        fit: f,
+                        parts: Vec::new(),
+                        first: f.s,
+                        last: f.e,
+                        g0: g,
+                        g1: g,
+                        outliers: Vec::new(),
+                    });
                 }
             }
         }
-        for (f, _) in &self.finals {
-            segments.push(to_line_segment(f));
+        for k in 0..self.finals.len() {
+            self.extend(pts, k);
         }
+        self.bridge(pts);
         self.find_features(pts, scan, features);
+        for f in &self.finals {
+            segments.push(to_line_segment(f, pts));
+        }
         Ok(())
+    }
+
+    /// Widens the extent of final `k` over the neighbouring points of its groups that lie
+    /// within `extend_sigmas` of its line (end points the trimming removed from the fit), up
+    /// to the next and previous segments. The fit is unchanged.
+    fn extend(&mut self, pts: &[ScanPoint], k: usize) {
+        let ks = self.options.extend_sigmas;
+        let f = &self.finals[k];
+        let next = self.finals[k + 1..]
+            .iter()
+            .map(|g| g.first)
+            .find(|&s| s > f.last)
+            .unwrap_or(usize::MAX);
+        let prev = self.finals[..k]
+            .iter()
+            .map(|g| g.last)
+            .filter(|&e| e < f.first)
+            .max();
+        let (gs, _) = self.groups[f.g0];
+        let (_, ge) = self.groups[f.g1];
+        let fit = f.fit;
+        let (mut first, mut last) = (f.first, f.last);
+        while last < ge && last + 1 < next && fit.explains(&pts[last + 1], ks) {
+            last += 1;
+        }
+        while first > gs && prev.is_none_or(|p| first - 1 > p) && fit.explains(&pts[first - 1], ks)
+        {
+            first -= 1;
+        }
+        let f = &mut self.finals[k];
+        f.first = first;
+        f.last = last;
+        f.fit.t0 = fit.abscissa(&pts[first].pos);
+        f.fit.t1 = fit.abscissa(&pts[last].pos);
+    }
+
+    /// Merges collinear segments across what occludes them (module docs, step 6): final `i`
+    /// and one of the next few finals `j` are one wall when their lines pass the χ² merge
+    /// test and every point between them lies nearer the sensor than the merged line (an
+    /// isolated spurious return, a mixed pixel, a box or pillar in front), with no dropped
+    /// beam between. The points between become the wall's outliers; nearer segments among
+    /// them stay as they are.
+    fn bridge(&mut self, pts: &[ScanPoint]) {
+        const LOOKAHEAD: usize = 4;
+        let mut i = 0;
+        while i < self.finals.len() {
+            let mut merged = false;
+            let end = (i + 1 + LOOKAHEAD).min(self.finals.len());
+            for j in i + 1..end {
+                if let Some(m) = self.try_bridge(pts, i, j) {
+                    self.finals[i] = m;
+                    self.finals.remove(j);
+                    merged = true;
+                    break;
+                }
+            }
+            if !merged {
+                i += 1;
+            }
+        }
+    }
+
+    fn try_bridge(&self, pts: &[ScanPoint], i: usize, j: usize) -> Option<Final> {
+        let (a, c) = (&self.finals[i], &self.finals[j]);
+        if c.first <= a.last + 1 {
+            return None;
+        }
+        // Something must be there: no dropped (no-return) beam between the two.
+        if pts[c.first].beam - pts[a.last].beam != c.first - a.last {
+            return None;
+        }
+        if !self.compatible(&a.fit, &c.fit) {
+            return None;
+        }
+        let mut parts = a.fit_parts();
+        parts.extend(c.fit_parts());
+        let m = fit_parts(pts, &parts, self.options.fit_iterations)?;
+        let (nc, ns) = m.normal();
+        let dmin = self.options.door_min_depth;
+        // Every point between is in front of the wall. (Points on the wall's line between
+        // two occluders are not allowed: that would bridge over a door leaf set back 3 cm
+        // whose points lie within the gate, and biased the fits in the tests.)
+        let in_front = pts[a.last + 1..c.first].iter().all(|q| {
+            let sd = 3.0 * var_normal(q, nc, ns).sqrt();
+            m.side(&q.pos) > dmin.max(sd)
+        });
+        if !in_front {
+            return None;
+        }
+        let mut outliers = a.outliers.clone();
+        outliers.push((a.last + 1, c.first - 1));
+        outliers.extend_from_slice(&c.outliers);
+        let mut fit = m;
+        fit.t0 = m.abscissa(&pts[a.first].pos);
+        fit.t1 = m.abscissa(&pts[c.last].pos);
+        Some(Final {
+            fit,
+            parts,
+            first: a.first,
+            last: c.last,
+            g0: a.g0,
+            g1: c.g1,
+            outliers,
+        })
     }
 
     /// Groups of consecutive points between breakpoints (Borges & Aldon 2004 §3.1).
@@ -940,99 +1145,197 @@ impl Segmenter {
         self.end_done.resize(nf, false);
         self.start_done.clear();
         self.start_done.resize(nf, false);
-        // Pairs of consecutive segments in one group.
-        for i in 0..nf.saturating_sub(1) {
-            let ((a, ga), (b, gb)) = (self.finals[i], self.finals[i + 1]);
-            if ga != gb {
+        // Pairs of neighbouring segments: each with the next one that starts after its end
+        // (a wall fitted across an occluder is paired with what follows the occluder).
+        for i in 0..nf {
+            let Some(j) = (i + 1..nf).find(|&j| self.finals[j].first > self.finals[i].last) else {
                 continue;
-            }
-            let a_end = a.point_at(a.t1);
-            let b_start = b.point_at(b.t0);
+            };
+            let (a, b) = (self.finals[i].fit, self.finals[j].fit);
             let dphi = normalize_angle(b.alpha - a.alpha);
             let is_corner_angle = dphi.abs() >= o.corner_min_angle
                 && dphi.abs() <= std::f64::consts::PI - o.corner_min_angle;
             if is_corner_angle
                 && let Some((p, c)) = intersect(&a, &b)
-                && (p - a_end).norm() <= o.corner_max_distance
-                && (p - b_start).norm() <= o.corner_max_distance
+                && self.corner_ok(pts, scan, i, j, &p, &c)
             {
                 let kind = if dphi > 0.0 {
                     FeatureKind::ConcaveCorner
                 } else {
                     FeatureKind::ConvexCorner
                 };
-                push_point(out, p, c, kind, [Some(i), Some(i + 1)]);
+                push_point(out, p, c, kind, [Some(i), Some(j)]);
+                // Both walls run to the corner.
+                self.finals[i].fit.t1 = a.abscissa(&p);
+                self.finals[j].fit.t0 = b.abscissa(&p);
                 self.end_done[i] = true;
-                self.start_done[i + 1] = true;
+                self.start_done[j] = true;
                 continue;
             }
+            if self.finals[i].g1 != self.finals[j].g0 {
+                continue;
+            }
+            let a_end = a.point_at(a.t1);
+            let b_start = b.point_at(b.t0);
             // A step between near-parallel segments: the end of one in front of the other's
             // line (a door leaf set back in its frame).
             if dphi.abs() < o.corner_min_angle {
                 if b.side(&a_end) > o.door_min_depth {
-                    push_door(out, pts, scan, &a, true, i);
+                    push_door(out, pts, scan, &self.finals[i], true, i);
                 } else if a.side(&b_start) > o.door_min_depth {
-                    push_door(out, pts, scan, &b, false, i + 1);
+                    push_door(out, pts, scan, &self.finals[j], false, j);
                 }
             }
             self.end_done[i] = true;
-            self.start_done[i + 1] = true;
+            self.start_done[j] = true;
         }
         // Ends next to a breakpoint: a door frame when nothing lies in front of them.
         const MAX_LOOSE: usize = 3;
         let mut pending: Vec<(usize, PointFeature)> = Vec::new();
         for i in 0..nf {
-            let (f, g) = self.finals[i];
-            let (gs, ge) = self.groups[g];
-            if !self.start_done[i] && f.s <= gs + MAX_LOOSE {
+            let f = &self.finals[i];
+            let gs = self.groups[f.g0].0;
+            let ge = self.groups[f.g1].1;
+            if !self.start_done[i] && f.first <= gs + MAX_LOOSE {
                 let visible = if gs == 0 {
                     pts[0].beam > 0
                 } else {
                     let q = &pts[gs - 1];
                     pts[gs].bearing - q.bearing > o.max_angle_gap
-                        || f.side(&q.pos) < -o.door_min_depth
+                        || f.fit.side(&q.pos) < -o.door_min_depth
                 };
-                if visible && let Some(pf) = door_feature(pts, scan, &f, false, i) {
-                    pending.push((f.s, pf));
+                if visible && let Some(pf) = door_feature(pts, scan, f, false, i) {
+                    pending.push((f.first, pf));
                 }
             }
-            if !self.end_done[i] && f.e + MAX_LOOSE >= ge {
+            if !self.end_done[i] && f.last + MAX_LOOSE >= ge {
                 let visible = if ge + 1 >= pts.len() {
                     pts[ge].beam + 1 < scan.len()
                 } else {
                     let q = &pts[ge + 1];
                     q.bearing - pts[ge].bearing > o.max_angle_gap
-                        || f.side(&q.pos) < -o.door_min_depth
+                        || f.fit.side(&q.pos) < -o.door_min_depth
                 };
-                if visible && let Some(pf) = door_feature(pts, scan, &f, true, i) {
-                    pending.push((f.e, pf));
+                if visible && let Some(pf) = door_feature(pts, scan, f, true, i) {
+                    pending.push((f.last, pf));
                 }
             }
         }
-        if !pending.is_empty() {
-            // Merge with the pair features, all in beam order of their supporting point.
-            let mut all: Vec<(usize, PointFeature)> = out
-                .drain(..)
-                .map(|pf| {
-                    let key = match (pf.kind, pf.segments[0]) {
-                        (_, None) => 0,
-                        (FeatureKind::DoorFrame, Some(k)) => {
-                            let f = &self.finals[k].0;
-                            let p = pf.entity.loc.translation();
-                            if (p - f.point_at(f.t0)).norm() < (p - f.point_at(f.t1)).norm() {
-                                f.s
-                            } else {
-                                f.e
-                            }
+        // All features in beam order of their supporting point.
+        let mut all: Vec<(usize, PointFeature)> = out
+            .drain(..)
+            .map(|pf| {
+                let key = match (pf.kind, pf.segments[0]) {
+                    (_, None) => 0,
+                    (FeatureKind::DoorFrame, Some(k)) => {
+                        let f = &self.finals[k];
+                        let p = pf.entity.loc.translation();
+                        let (t0, t1) = (f.fit.point_at(f.fit.t0), f.fit.point_at(f.fit.t1));
+                        if (p - t0).norm() < (p - t1).norm() {
+                            f.first
+                        } else {
+                            f.last
                         }
-                        (_, Some(k)) => self.finals[k].0.e,
-                    };
-                    (key, pf)
-                })
-                .collect();
-            all.extend(pending);
-            all.sort_by_key(|(k, _)| *k);
-            out.extend(all.into_iter().map(|(_, pf)| pf));
+                    }
+                    (_, Some(k)) => self.finals[k].last,
+                };
+                (key, pf)
+            })
+            .collect();
+        all.extend(pending);
+        all.sort_by_key(|(k, _)| *k);
+        out.extend(all.into_iter().map(|(_, pf)| pf));
+    }
+
+    /// Whether the intersection `p` (covariance `c`) of finals `i` and `j` is their corner:
+    /// the points between the two are contiguous (no missing beam) and each within
+    /// `extend_sigmas` of one of the two lines, `p` is seen between the last point of `i`
+    /// and the first of `j` (within a beam and 3σ), and it is no farther from either end
+    /// than the ends are apart plus `corner_max_distance`.
+    fn corner_ok(
+        &self,
+        pts: &[ScanPoint],
+        scan: &Scan,
+        i: usize,
+        j: usize,
+        p: &Vector2<f64>,
+        c: &Matrix2<f64>,
+    ) -> bool {
+        let o = &self.options;
+        let (fa, fb) = (&self.finals[i], &self.finals[j]);
+        let (a, b) = (fa.fit, fb.fit);
+        let (qa, qb) = (&pts[fa.last], &pts[fb.first]);
+        let a_end = a.point_at(a.t1);
+        let b_start = b.point_at(b.t0);
+        if fa.g1 != fb.g0
+            && fb.first == fa.last + 1
+            && ((p - a_end).norm() > o.corner_max_distance
+                || (p - b_start).norm() > o.corner_max_distance)
+        {
+            // A breakpoint with nothing between and the intersection away from the ends:
+            // a jump (a box in front of a wall), not a corner.
+            return false;
+        }
+        let (mut max_gap, mut min_gap) = (0.0f64, f64::INFINITY);
+        for k in fa.last..fb.first {
+            let g = pts[k + 1].bearing - pts[k].bearing;
+            max_gap = max_gap.max(g);
+            min_gap = min_gap.min(g);
+        }
+        if max_gap > o.max_angle_gap {
+            return false;
+        }
+        let reach = (b_start - a_end).norm() + o.corner_max_distance;
+        if (p - a_end).norm() > reach || (p - b_start).norm() > reach {
+            return false;
+        }
+        // Bearing of p in the sensor frame.
+        let x_rs = &scan.x_rs;
+        let d = p - x_rs.translation();
+        let r = d.norm();
+        let th = normalize_angle(d.y.atan2(d.x) - x_rs.phi);
+        // The extents may overshoot the corner by a beam or two (points of the other wall
+        // near the corner lie within the gate of both lines).
+        let eps = 3.0 * min_gap + 3.0 * c.trace().max(0.0).sqrt() / r.max(1e-9);
+        let lo = qa.bearing - eps;
+        let hi = qb.bearing + eps;
+        let th = if th < lo - std::f64::consts::PI {
+            th + std::f64::consts::TAU
+        } else {
+            th
+        };
+        if !(lo..=hi).contains(&th) {
+            return false;
+        }
+        let ks = o.extend_sigmas;
+        pts[fa.last + 1..fb.first]
+            .iter()
+            .all(|q| a.explains(q, ks) || b.explains(q, ks))
+    }
+}
+
+/// A segment in the making: its fit, the point ranges fitted, its extent and outliers.
+#[derive(Debug, Clone)]
+struct Final {
+    fit: Fit,
+    /// The ranges of points the fit used when it spans an occluder; empty = `fit.s..=fit.e`.
+    parts: Vec<(usize, usize)>,
+    /// Extent: first and last point (the fit's, widened over points within the gate).
+    first: usize,
+    last: usize,
+    /// Groups of the first and last point.
+    g0: usize,
+    g1: usize,
+    /// Ranges of points inside the extent in front of the wall (not fitted).
+    outliers: Vec<(usize, usize)>,
+}
+
+impl Final {
+    fn fit_parts(&self) -> Vec<(usize, usize)> {
+        if self.parts.is_empty() {
+            vec![(self.fit.s, self.fit.e)]
+        } else {
+            self.parts.clone()
         }
     }
 }
@@ -1068,7 +1371,7 @@ fn push_door(
     out: &mut Vec<PointFeature>,
     pts: &[ScanPoint],
     scan: &Scan,
-    f: &Fit,
+    f: &Final,
     at_end: bool,
     i: usize,
 ) {
@@ -1083,17 +1386,22 @@ fn push_door(
 fn door_feature(
     pts: &[ScanPoint],
     scan: &Scan,
-    f: &Fit,
+    fin: &Final,
     at_end: bool,
     i: usize,
 ) -> Option<PointFeature> {
+    let f = &fin.fit;
     let t = if at_end { f.t1 } else { f.t0 };
     let p = f.point_at(t);
-    let q = if at_end { &pts[f.e] } else { &pts[f.s] };
+    let q = if at_end {
+        &pts[fin.last]
+    } else {
+        &pts[fin.first]
+    };
     let o = scan.x_rs.translation();
     let r = (q.pos - o).norm();
-    let n_pts = (f.e - f.s) as f64;
-    let dth = ((pts[f.e].bearing - pts[f.s].bearing) / n_pts.max(1.0)).abs();
+    let n_pts = (fin.last - fin.first) as f64;
+    let dth = ((pts[fin.last].bearing - pts[fin.first].bearing) / n_pts.max(1.0)).abs();
     let (c, s) = f.normal();
     let u = (q.pos - o) / r.max(1e-9);
     let cosb = (c * u.x + s * u.y).abs().max(0.1);
@@ -1112,8 +1420,9 @@ fn door_feature(
     v.pop()
 }
 
-/// The output segment of a fit: the SPmodel edge at the midpoint and the normalised line.
-fn to_line_segment(f: &Fit) -> LineSegment {
+/// The output segment of a final: the SPmodel edge at the midpoint and the normalised line.
+fn to_line_segment(fin: &Final, pts: &[ScanPoint]) -> LineSegment {
+    let f = &fin.fit;
     let tm = 0.5 * (f.t0 + f.t1);
     let half = 0.5 * (f.t1 - f.t0);
     let mid = f.point_at(tm);
@@ -1126,6 +1435,7 @@ fn to_line_segment(f: &Fit) -> LineSegment {
         pert: DVector::zeros(2),
         cov: DMatrix::from_row_slice(2, 2, &[c_yy, c_yp, c_yp, f.c_aa]),
     };
+    let outliers = fin.outliers.iter().flat_map(|&(a, b)| a..=b).collect();
     LineSegment {
         segment: Segment {
             edge,
@@ -1138,8 +1448,10 @@ fn to_line_segment(f: &Fit) -> LineSegment {
             cov: f.cov(),
         }
         .normalized(),
-        first: f.s,
-        last: f.e,
+        first: fin.first,
+        last: fin.last,
+        beams: [pts[fin.first].beam, pts[fin.last].beam],
+        outliers,
         chi2: f.chi2,
     }
 }

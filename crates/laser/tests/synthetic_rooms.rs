@@ -189,7 +189,10 @@ fn offset_sensor_explicit_angles() {
         e.nees_pure.len(),
         e.nees.len()
     );
-    assert!(e.detection_rate() >= 0.9 && e.false_rate() <= 0.05);
+    // False ≤ 0.07 (0.046 before segment extents were widened over the end points within
+    // the gate: at 1° a few jamb or corner-vertex points then make a short segment fall
+    // below the 80 %-on-one-surface rule of this test).
+    assert!(e.detection_rate() >= 0.9 && e.false_rate() <= 0.07);
     assert!(sr <= 0.01 && sa <= 0.4f64.to_radians());
     // Segments whose points all lie on one surface: the covariance is honest to ~10 %.
     assert!((1.8..2.4).contains(&e.mean_nees_pure()));

@@ -3,14 +3,20 @@
 //! The scans come from a dataset (`--dataset DIR`, its `laser.jsonl` with the manifest's
 //! laser geometry) or a CARMEN log (`--carmen FILE`, plain or gzip, FLASER / ROBOTLASER1
 //! scans). Each scan is segmented by `cps-laser`'s split-and-merge + weighted least squares
-//! ([`cps_laser::segment_scans`], in parallel); the result, in the robot frame, goes to
-//! `segments.json` (documented in `docs/outputs.md`).
+//! ([`cps_laser::Segmenter`], one per rayon worker, each scan turned into its output record
+//! at once so that the points are not kept); the result, in the robot frame, goes to
+//! `segments.json` (documented in `docs/outputs.md`), compact JSON unless `--pretty`.
+//!
+//! Readings at or beyond the scanner's maximum range ("no return"), zero or negative are
+//! dropped and counted per scan. The maximum range comes from the log (CARMEN `PARAM`
+//! lines, ROBOTLASER1's own field) or the dataset's manifest; `--max-range` overrides it.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use cps_laser::carmen::{CarmenOptions, read_scans};
-use cps_laser::{FeatureKind, Scan, ScanFeatures, SegmentationOptions, segment_scans};
+use cps_laser::{FeatureKind, Scan, ScanFeatures, SegmentationOptions, Segmenter};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::{check_file, input, input_from, table};
@@ -34,6 +40,15 @@ pub struct Args {
     /// Segment only the first N scans.
     #[arg(long, value_name = "N")]
     pub max_scans: Option<usize>,
+    /// Maximum range of the scanner (m, finite, > the minimum range): readings at or beyond
+    /// it are "no return" and dropped. Overrides the log's PARAM lines, ROBOTLASER1's own
+    /// field and the dataset's manifest.
+    #[arg(long, value_name = "M")]
+    pub max_range: Option<f64>,
+    /// Write indented JSON for people to read (default: compact, several times smaller and
+    /// faster to write and read).
+    #[arg(long)]
+    pub pretty: bool,
     /// Output directory (created if needed).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
@@ -58,8 +73,15 @@ pub struct SegmentOut {
     pub x_re: [f64; 3],
     /// Covariance of the edge's perturbation (dy, dφ), row-major 2 × 2.
     pub cov_edge: [f64; 4],
-    /// Indices of the first and last supporting points (inclusive) among the valid points.
+    /// Beam numbers (indices into the scan's ranges) of the first and last supporting
+    /// points (inclusive).
     pub support: [usize; 2],
+    /// Number of points in the support (valid beams inside `support`, less the outliers).
+    pub points: usize,
+    /// Beam numbers of the returns inside `support` in front of the wall, across which the
+    /// wall was fitted (isolated spurious returns, mixed pixels, nearer objects).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub outliers: Vec<usize>,
     /// Σ of squared normalised residuals of the supporting points.
     pub chi2: f64,
 }
@@ -89,8 +111,12 @@ pub struct ScanOut {
     pub time: f64,
     /// Beams in the scan.
     pub beams: usize,
-    /// Invalid beams dropped (no return, below the minimum range).
+    /// Invalid beams dropped (no return, below the minimum range, NaN).
     pub dropped: usize,
+    /// Of them, readings at or beyond the maximum range ("no return").
+    pub no_return: usize,
+    /// Of them, readings below the minimum range (zero and negative ones included).
+    pub too_short: usize,
     /// Wall segments in beam order.
     pub segments: Vec<SegmentOut>,
     /// Corners (concave and convex), in beam order.
@@ -102,7 +128,7 @@ pub struct ScanOut {
 /// The whole `segments.json`.
 #[derive(Debug, Serialize)]
 pub struct SegmentsOut {
-    /// Format tag: `cps-segments/1`.
+    /// Format tag: `cps-segments/2`.
     pub format: &'static str,
     /// The input (dataset directory or log file).
     pub source: String,
@@ -137,7 +163,9 @@ fn scan_out(index: usize, line: Option<usize>, time: f64, f: &ScanFeatures) -> S
                 cov_rho_alpha: [c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]],
                 x_re: [l.x, l.y, l.phi],
                 cov_edge: m2(&s.segment.edge.cov),
-                support: [s.first, s.last],
+                support: s.beams,
+                points: s.num_points(),
+                outliers: s.outliers.iter().map(|&k| f.points[k].beam).collect(),
                 chi2: s.chi2,
             }
         })
@@ -169,6 +197,8 @@ fn scan_out(index: usize, line: Option<usize>, time: f64, f: &ScanFeatures) -> S
         time,
         beams: f.beams,
         dropped: f.dropped,
+        no_return: f.drops.no_return,
+        too_short: f.drops.too_short,
         segments,
         corners,
         door_frames,
@@ -178,7 +208,7 @@ fn scan_out(index: usize, line: Option<usize>, time: f64, f: &ScanFeatures) -> S
 /// Scans of a dataset: (index, line, time, scan).
 type Input = Vec<(usize, Option<usize>, f64, Scan)>;
 
-fn from_dataset(dir: &Path) -> Result<Input, CliError> {
+fn from_dataset(dir: &Path, max_range: Option<f64>) -> Result<Input, CliError> {
     let ds = crate::cli::load(dir)?;
     let manifest = dir.join(cps_dataset::MANIFEST_FILE);
     let Some(sensor) = ds.manifest.laser.as_ref() else {
@@ -190,13 +220,23 @@ fn from_dataset(dir: &Path) -> Result<Input, CliError> {
     Ok(ds
         .scans
         .iter()
-        .map(|r| (r.step, None, r.time, r.to_scan(sensor)))
+        .map(|r| {
+            let mut scan = r.to_scan(sensor);
+            if let Some(m) = max_range {
+                scan.max_range = m;
+            }
+            (r.step, None, r.time, scan)
+        })
         .collect())
 }
 
-fn from_carmen(path: &Path) -> Result<Input, CliError> {
+fn from_carmen(path: &Path, max_range: Option<f64>) -> Result<Input, CliError> {
     check_file(path)?;
-    let records = read_scans(path, CarmenOptions::default()).map_err(|e| input_from(path, &e))?;
+    let options = CarmenOptions {
+        max_range,
+        ..CarmenOptions::default()
+    };
+    let records = read_scans(path, options).map_err(|e| input_from(path, &e))?;
     let mut out = Vec::with_capacity(records.len());
     for (k, r) in records.into_iter().enumerate() {
         if let Some(i) = r.scan.ranges.iter().position(|v| !v.is_finite()) {
@@ -223,9 +263,16 @@ fn from_carmen(path: &Path) -> Result<Input, CliError> {
 /// [`CliError::Failure`] when the output cannot be written.
 pub fn run(args: &Args) -> Result<(), CliError> {
     let t0 = Instant::now();
+    if let Some(m) = args.max_range
+        && !(m.is_finite() && m > 0.0)
+    {
+        return Err(CliError::Input(format!(
+            "cps segment: --max-range {m}: must be a finite range > 0 (m)"
+        )));
+    }
     let (source, mut scans) = match (&args.dataset, &args.carmen) {
-        (Some(d), _) => (d.clone(), from_dataset(d)?),
-        (None, Some(c)) => (c.clone(), from_carmen(c)?),
+        (Some(d), _) => (d.clone(), from_dataset(d, args.max_range)?),
+        (None, Some(c)) => (c.clone(), from_carmen(c, args.max_range)?),
         (None, None) => {
             return Err(CliError::Input(
                 "cps segment: give --dataset DIR or --carmen FILE".into(),
@@ -236,20 +283,46 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         scans.truncate(m);
     }
     let options = SegmentationOptions::default();
-    let plain: Vec<Scan> = scans.iter().map(|s| s.3.clone()).collect();
-    let feats = segment_scans(&plain, &options).map_err(|e| input_from(&source, &e))?;
+    if let Some(m) = args.max_range
+        && let Some((_, _, _, s)) = scans.iter().find(|s| s.3.max_range <= s.3.min_range)
+    {
+        return Err(CliError::Input(format!(
+            "cps segment: --max-range {m}: not above the scans' minimum range {} m",
+            s.min_range
+        )));
+    }
+    let proto = Segmenter::new(options.clone()).map_err(|e| input_from(&source, &e))?;
+    let records: Vec<ScanOut> = scans
+        .par_iter()
+        .map_init(
+            || (proto.clone(), ScanFeatures::default()),
+            |(seg, f), (i, l, t, scan)| {
+                seg.segment_into(scan, f)
+                    .map(|()| scan_out(*i, *l, *t, f))
+                    .map_err(|e| input_from(&source, &e))
+            },
+        )
+        .collect::<Result<_, _>>()?;
+    drop(scans);
     let out = SegmentsOut {
-        format: "cps-segments/1",
+        format: "cps-segments/2",
         source: source.display().to_string(),
         options,
-        scans: scans
-            .iter()
-            .zip(&feats)
-            .map(|((i, l, t, _), f)| scan_out(*i, *l, *t, f))
-            .collect(),
+        scans: records,
     };
     let path = args.out.join("segments.json");
-    crate::io::write_json(&path, &out)?;
+    let mut bytes = Vec::with_capacity(512 * out.scans.len() + 4096);
+    let written = if args.pretty {
+        serde_json::to_writer_pretty(&mut bytes, &out)
+    } else {
+        serde_json::to_writer(&mut bytes, &out)
+    };
+    written.map_err(|source| crate::io::OutputError::Json {
+        path: path.clone(),
+        source,
+    })?;
+    bytes.push(b'\n');
+    crate::io::write_atomic(&path, &bytes)?;
     let n = out.scans.len().max(1) as f64;
     let sum = |g: &dyn Fn(&ScanOut) -> usize| out.scans.iter().map(g).sum::<usize>();
     let (ns, nc, nd) = (
@@ -257,8 +330,19 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         sum(&|s| s.corners.len()),
         sum(&|s| s.door_frames.len()),
     );
+    let (nd_all, nnr) = (sum(&|s| s.dropped), sum(&|s| s.no_return));
     let rows = vec![
         vec!["scans".into(), out.scans.len().to_string(), String::new()],
+        vec![
+            "dropped beams".into(),
+            nd_all.to_string(),
+            format!("{:.1}", nd_all as f64 / n),
+        ],
+        vec![
+            "  of them no return".into(),
+            nnr.to_string(),
+            format!("{:.1}", nnr as f64 / n),
+        ],
         vec![
             "segments".into(),
             ns.to_string(),
