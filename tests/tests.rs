@@ -12,6 +12,7 @@ mod realdata_laser;
 
 mod realdata_mrclam;
 
+mod ros2;
 mod vision_cli;
 
 #[test]

@@ -164,6 +164,9 @@ pub struct ExperimentArgs {
     /// Output directory.
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
+    /// Also write the run as an MCAP recording in Foxglove's schemas (docs/ros2.md).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Applies `NAME=VALUE` overrides (see [`ExperimentArgs::set`]) to serialisable options.
@@ -215,6 +218,9 @@ pub struct RunAllArgs {
     /// and copy the figures (PNG) into `docs/figures/` next to it.
     #[arg(long)]
     pub readme: Option<PathBuf>,
+    /// Also write both runs as an MCAP recording in Foxglove's schemas (docs/ros2.md).
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// An error of the program, with its exit code.
@@ -358,6 +364,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             dataset: None,
             out: PathBuf::from("out"),
             readme: None,
+            mcap: None,
         }),
         Some(Command::Simulate(a)) => simulate(&a),
         Some(Command::Import(a)) => crate::commands::import::run(&a),
@@ -371,7 +378,13 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             if let Some(s) = a.association {
                 opts.association = s;
             }
+            if let Some(p) = &a.mcap {
+                crate::export::check_mcap_target(p)?;
+            }
             let m = run_monocular(&ds, &dir, &opts)?;
+            if let Some(p) = &a.mcap {
+                crate::export::export_run(p, &ds, None, Some(&m.result), m.seconds)?;
+            }
             let report = Report {
                 version: env!("CARGO_PKG_VERSION").into(),
                 dataset: ds.manifest.name.clone(),
@@ -389,7 +402,17 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
             if let Some(s) = a.association {
                 opts.association = s;
             }
-            let l = run_laser(&ds, &opts)?;
+            if let Some(p) = &a.mcap {
+                crate::export::check_mcap_target(p)?;
+            }
+            let mut growth = a
+                .mcap
+                .as_ref()
+                .map(|_| crate::export::MapGrowth::new(ds.steps()));
+            let l = run_laser(&ds, &opts, growth.as_mut())?;
+            if let (Some(p), Some(g)) = (&a.mcap, &growth) {
+                crate::export::export_run(p, &ds, Some((&l.result, g)), None, l.seconds)?;
+            }
             // Real logs (a reference at some scans only): the relative-pose metric and ATE.
             let real = ds.manifest.source.kind != cps_dataset::SourceKind::Simulated
                 && ds.trajectory.iter().any(|s| s.truth.is_some());
@@ -725,27 +748,58 @@ fn run_monocular(
     Ok(m)
 }
 
-fn run_laser(ds: &Dataset, opts: &LaserEkfOptions) -> Result<LaserReport, CliError> {
+fn run_laser(
+    ds: &Dataset,
+    opts: &LaserEkfOptions,
+    mut growth: Option<&mut crate::export::MapGrowth>,
+) -> Result<LaserReport, CliError> {
     let t = Instant::now();
     let pb = progress_bar(ds.steps(), "laser EKF");
-    let r = laser_ekf::run_with_progress(ds, opts, &mut |_, _| pb.inc(1));
+    let r = laser_ekf::run_with_progress(ds, opts, &mut |k, map| {
+        pb.inc(1);
+        if let Some(g) = growth.as_deref_mut() {
+            g.record(k, map);
+        }
+    });
     pb.finish_and_clear();
     Ok(LaserReport::new(r?, ds, t.elapsed().as_secs_f64()))
 }
 
 fn run_all(a: &RunAllArgs) -> Result<(), CliError> {
+    if let Some(p) = &a.mcap {
+        crate::export::check_mcap_target(p)?;
+    }
     let dir = dataset_dir(&a.dataset)?;
     let ds = load(&dir)?;
+    let mut growth = a
+        .mcap
+        .as_ref()
+        .map(|_| crate::export::MapGrowth::new(ds.steps()));
     let monocular = if ds.manifest.cameras.is_empty() || ds.map.vertical_edges.is_empty() {
         None
     } else {
         Some(run_monocular(&ds, &dir, &MonocularEifOptions::default())?)
     };
     let laser = if ds.manifest.laser.is_some() && !ds.scans.is_empty() {
-        Some(run_laser(&ds, &LaserEkfOptions::for_dataset(&ds))?)
+        Some(run_laser(
+            &ds,
+            &LaserEkfOptions::for_dataset(&ds),
+            growth.as_mut(),
+        )?)
     } else {
         None
     };
+    if let (Some(p), Some(g)) = (&a.mcap, &growth) {
+        let seconds = monocular.as_ref().map_or(0.0, |m| m.seconds)
+            + laser.as_ref().map_or(0.0, |l| l.seconds);
+        crate::export::export_run(
+            p,
+            &ds,
+            laser.as_ref().map(|l| (&l.result, g)),
+            monocular.as_ref().map(|m| &m.result),
+            seconds,
+        )?;
+    }
     // The other association strategies, for the comparison table.
     let mut comparison = Vec::new();
     if let Some(m) = &monocular {

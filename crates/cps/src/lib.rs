@@ -15,6 +15,7 @@ pub mod cli;
 pub mod commands;
 pub mod eval;
 pub mod experiments;
+pub mod export;
 pub mod io;
 pub mod montecarlo;
 pub mod plot;

@@ -9,6 +9,7 @@ mod landmarks;
 mod manifest;
 mod map;
 mod mrclam;
+pub mod ros2;
 mod scan;
 mod trajectory;
 

@@ -4,6 +4,8 @@
 //!   [`cps_dataset::import_carmen`]; the reference (true) locations come from a join table
 //!   (`--reference`, e.g. `csail-reference-poses.txt`), a corrected log of the same run
 //!   (`--corrected`), the log's own poses (`--log-is-corrected`), or nowhere.
+//! * `ros2`: a ROS 2 bag (rosbag2 folder or `.mcap`) through
+//!   [`cps_dataset::ros2::import_ros2`]; `--list` prints its topics (docs/ros2.md).
 //! * `mrclam`: one robot of a UTIAS MRCLAM dataset directory through
 //!   [`cps_dataset::import_mrclam`].
 //!
@@ -42,6 +44,60 @@ pub enum ImportSource {
                             map.json) and OUT/import.json with the importer's counts."
     )]
     Mrclam(MrclamArgs),
+    /// Import a ROS 2 bag (`LaserScan`, `Odometry`, tf; optional ground truth); see docs/ros2.md.
+    #[command(
+        after_help = "Writes the dataset (manifest.json, trajectory.csv, laser.jsonl, \
+                            map.json) and OUT/import.json with the importer's counts. \
+                            With --list, prints the bag's topics and writes nothing."
+    )]
+    Ros2(Ros2Args),
+}
+
+/// Options of `cps import ros2`.
+#[derive(Debug, clap::Args)]
+pub struct Ros2Args {
+    /// The bag: a rosbag2 folder (with metadata.yaml) or one .mcap file (.db3 with the
+    /// `sqlite` feature).
+    #[arg(long, value_name = "PATH")]
+    pub bag: PathBuf,
+    /// Print the bag's topics, types, message counts and rates; import nothing.
+    #[arg(long)]
+    pub list: bool,
+    /// Topic of the `sensor_msgs/msg/LaserScan` messages.
+    #[arg(long, value_name = "TOPIC", default_value = "/scan")]
+    pub scan_topic: String,
+    /// Topic of the `nav_msgs/msg/Odometry` messages.
+    #[arg(long, value_name = "TOPIC", default_value = "/odom")]
+    pub odom_topic: String,
+    /// Ground-truth topic (`nav_msgs/msg/Odometry`, `geometry_msgs/msg/PoseStamped` or
+    /// `PoseWithCovarianceStamped`).
+    #[arg(long, value_name = "TOPIC")]
+    pub truth_topic: Option<String>,
+    /// The robot frame (default: the odometry's `child_frame_id`, e.g. `base_link`).
+    #[arg(long, value_name = "FRAME")]
+    pub base_frame: Option<String>,
+    /// Minimum valid range (m); the larger of this and the scans' `range_min` is used.
+    #[arg(long, value_name = "M")]
+    pub min_range: Option<f64>,
+    /// Maximum valid range (m, exclusive); the smaller of this and the scans' `range_max` is
+    /// used.
+    #[arg(long, value_name = "M")]
+    pub max_range: Option<f64>,
+    /// Largest spacing (s) of the odometry messages a scan's pose is interpolated between.
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    pub max_odometry_gap: f64,
+    /// Largest spacing (s) of the truth messages a true pose is interpolated between.
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    pub max_truth_gap: f64,
+    /// Dataset name (default: the bag's name up to its first dot).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Import at most N scans.
+    #[arg(long, value_name = "N")]
+    pub max_scans: Option<usize>,
+    /// Output dataset directory.
+    #[arg(long, value_name = "DIR", required_unless_present = "list")]
+    pub out: Option<PathBuf>,
 }
 
 /// Options of `cps import carmen`.
@@ -263,6 +319,105 @@ fn mrclam(a: &MrclamArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+fn ros2(a: &Ros2Args) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    if !a.bag.exists() {
+        return Err(CliError::Input(format!(
+            "{}: no such bag (folder or file)",
+            a.bag.display()
+        )));
+    }
+    if a.bag.is_file() {
+        check_file(&a.bag)?;
+    }
+    if a.list {
+        let topics = cps_dataset::ros2::list_topics(&a.bag).map_err(|e| input_from(&a.bag, &e))?;
+        let rows: Vec<Vec<String>> = topics
+            .iter()
+            .map(|t| {
+                vec![
+                    t.topic.clone(),
+                    t.type_name.clone(),
+                    t.count.to_string(),
+                    format!("{:.2}", t.rate()),
+                ]
+            })
+            .collect();
+        print!(
+            "{}",
+            table(&["topic", "type", "messages", "rate Hz"], &rows)
+        );
+        return Ok(());
+    }
+    let Some(out) = &a.out else {
+        return Err(CliError::Input(
+            "cps import ros2: --out DIR is required (or --list)".into(),
+        ));
+    };
+    let options = cps_dataset::ros2::Ros2ImportOptions {
+        name: a.name.clone().unwrap_or_default(),
+        scan_topic: a.scan_topic.clone(),
+        odom_topic: a.odom_topic.clone(),
+        truth_topic: a.truth_topic.clone(),
+        base_frame: a.base_frame.clone(),
+        min_range: a.min_range,
+        max_range: a.max_range,
+        max_odometry_gap: a.max_odometry_gap,
+        max_truth_gap: a.max_truth_gap,
+        max_scans: a.max_scans,
+        ..cps_dataset::ros2::Ros2ImportOptions::default()
+    };
+    let (ds, stats) =
+        cps_dataset::ros2::import_ros2(&a.bag, &options).map_err(|e| input_from(&a.bag, &e))?;
+    let record = ImportOut {
+        format: "cps-import/1",
+        importer: "ros2",
+        input: a.bag.display().to_string(),
+        reference: a.truth_topic.clone(),
+        steps: ds.steps(),
+        steps_with_truth: stats.steps_with_truth,
+        stats: stats.clone(),
+    };
+    write_dataset(&ds, out, &record)?;
+    let rows = vec![
+        vec!["messages in bag".into(), stats.messages.to_string()],
+        vec!["scans in bag".into(), stats.scans_in_bag.to_string()],
+        vec!["steps written".into(), stats.steps.to_string()],
+        vec!["with truth".into(), stats.steps_with_truth.to_string()],
+        vec![
+            "scans without odometry".into(),
+            stats.scans_without_odometry.to_string(),
+        ],
+        vec![
+            "other laser skipped".into(),
+            stats.inconsistent_scans_skipped.to_string(),
+        ],
+        vec![
+            "readings no return".into(),
+            stats.readings_dropped.to_string(),
+        ],
+    ];
+    print!("{}", table(&["import ros2", "count"], &rows));
+    println!(
+        "robot frame {}, laser frame {}; odometry noise: {}",
+        stats.frames.0,
+        stats.frames.1,
+        stats
+            .odometry_noise
+            .as_deref()
+            .unwrap_or("not in the bag (covariances zero)")
+    );
+    if !stats.ignored_topics.is_empty() {
+        println!("ignored topics: {}", stats.ignored_topics.join(", "));
+    }
+    println!(
+        "wrote dataset {} in {:.2} s",
+        out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
 /// Runs `cps import`.
 ///
 /// # Errors
@@ -272,5 +427,6 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     match &args.source {
         ImportSource::Carmen(a) => carmen(a),
         ImportSource::Mrclam(a) => mrclam(a),
+        ImportSource::Ros2(a) => ros2(a),
     }
 }
