@@ -244,49 +244,6 @@ fn conditional_rounds_drop_candidates_that_contradict_earlier_pairings() {
     assert_eq!(h.pairing, vec![Some(0), Some(1)]);
 }
 
-/// Exhaustive search with JCBB's definition (every prefix in observation order jointly
-/// compatible; most pairings, then smallest D²), counting the tree it explores.
-fn exhaustive(
-    compat: &CompatibilityMatrix,
-    p: &DMatrix<f64>,
-    gate: &ChiSquareGate,
-) -> (usize, f64) {
-    fn rec(
-        i: usize,
-        compat: &CompatibilityMatrix,
-        p: &DMatrix<f64>,
-        gate: &ChiSquareGate,
-        pairs: &mut Vec<(usize, usize)>,
-        best: &mut (usize, f64),
-    ) {
-        if i == compat.num_observations() {
-            let (d2, _) = compat.joint_d2(p, pairs).unwrap();
-            if pairs.len() > best.0 || (pairs.len() == best.0 && d2 < best.1) {
-                *best = (pairs.len(), d2);
-            }
-            return;
-        }
-        for c in compat.candidates(i) {
-            if pairs.iter().any(|&(_, j)| j == c.feature) {
-                continue;
-            }
-            pairs.push((i, c.feature));
-            let (d2, dim) = compat.joint_d2(p, pairs).unwrap();
-            if gate.accepts(d2, dim) {
-                rec(i + 1, compat, p, gate, pairs, best);
-            }
-            pairs.pop();
-        }
-        rec(i + 1, compat, p, gate, pairs, best);
-    }
-    let mut best = (0, f64::INFINITY);
-    rec(0, compat, p, gate, &mut Vec::new(), &mut best);
-    if best.0 == 0 {
-        best.1 = 0.0;
-    }
-    best
-}
-
 /// Ambiguous scenes (many twins, an uncertain robot) whose interpretation trees have
 /// hundreds of nodes: backtracking must restore every candidate's conditional state.
 fn big_tree_scenes() -> Vec<scene::Scene> {
@@ -313,7 +270,7 @@ fn jcbb_on_large_trees_equals_the_exhaustive_search() {
         let compat = CompatibilityMatrix::compute(&sc.model, &sc.p, &gate).unwrap();
         let jc = jcbb(&compat, &sc.p, &gate, &opts).unwrap();
         assert!(jc.is_complete(), "stopped after {} nodes", jc.nodes);
-        let (n, d2) = exhaustive(&compat, &sc.p, &gate);
+        let (n, d2) = common::exhaustive(&compat, &sc.p, &gate);
         assert_eq!(
             jc.hypothesis.num_paired(),
             n,

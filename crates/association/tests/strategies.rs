@@ -194,46 +194,6 @@ fn spurious_observations_left_unpaired() {
     assert_eq!(jc.hypothesis.unpaired(), vec![4, 5]);
 }
 
-/// Exhaustive search with JCBB's definition (every prefix, in observation order, jointly
-/// compatible; most pairings, then smallest D²).
-fn brute_force(
-    compat: &CompatibilityMatrix,
-    p: &DMatrix<f64>,
-    gate: &ChiSquareGate,
-) -> (usize, f64) {
-    fn rec(
-        i: usize,
-        compat: &CompatibilityMatrix,
-        p: &DMatrix<f64>,
-        gate: &ChiSquareGate,
-        pairs: &mut Vec<(usize, usize)>,
-        best: &mut (usize, f64),
-    ) {
-        if i == compat.num_observations() {
-            let (d2, _) = compat.joint_d2(p, pairs).unwrap();
-            if pairs.len() > best.0 || (pairs.len() == best.0 && d2 < best.1) {
-                *best = (pairs.len(), d2);
-            }
-            return;
-        }
-        rec(i + 1, compat, p, gate, pairs, best);
-        for c in compat.candidates(i) {
-            if pairs.iter().any(|&(_, j)| j == c.feature) {
-                continue;
-            }
-            pairs.push((i, c.feature));
-            let (d2, dim) = compat.joint_d2(p, pairs).unwrap();
-            if gate.accepts(d2, dim) {
-                rec(i + 1, compat, p, gate, pairs, best);
-            }
-            pairs.pop();
-        }
-    }
-    let mut best = (0, 0.0);
-    rec(0, compat, p, gate, &mut Vec::new(), &mut best);
-    best
-}
-
 #[test]
 fn jcbb_matches_exhaustive_search_and_batch_distance() {
     let gate = ChiSquareGate::default();
@@ -252,7 +212,7 @@ fn jcbb_matches_exhaustive_search_and_batch_distance() {
             max_time: None,
         };
         let jc = jcbb(&compat, &sc.p, &gate, &opts).unwrap();
-        let (n_bf, d2_bf) = brute_force(&compat, &sc.p, &gate);
+        let (n_bf, d2_bf) = common::exhaustive(&compat, &sc.p, &gate);
         assert!(jc.is_complete());
         assert_eq!(jc.hypothesis.num_paired(), n_bf);
         assert_relative_eq!(

@@ -50,3 +50,46 @@ pub fn entity(x: f64, y: f64, phi: f64, kind: EntityKind, sigmas: &[f64]) -> Unc
 pub fn v2(x: f64, y: f64) -> Vector2<f64> {
     Vector2::new(x, y)
 }
+
+/// Exhaustive search with JCBB's definition (every prefix, in observation order, jointly
+/// compatible; most pairings, then smallest D²): (pairings, D²) of the optimum.
+pub fn exhaustive(
+    compat: &cps_association::CompatibilityMatrix,
+    p: &DMatrix<f64>,
+    gate: &cps_association::ChiSquareGate,
+) -> (usize, f64) {
+    fn rec(
+        i: usize,
+        compat: &cps_association::CompatibilityMatrix,
+        p: &DMatrix<f64>,
+        gate: &cps_association::ChiSquareGate,
+        pairs: &mut Vec<(usize, usize)>,
+        best: &mut (usize, f64),
+    ) {
+        if i == compat.num_observations() {
+            let (d2, _) = compat.joint_d2(p, pairs).unwrap();
+            if pairs.len() > best.0 || (pairs.len() == best.0 && d2 < best.1) {
+                *best = (pairs.len(), d2);
+            }
+            return;
+        }
+        rec(i + 1, compat, p, gate, pairs, best);
+        for c in compat.candidates(i) {
+            if pairs.iter().any(|&(_, j)| j == c.feature) {
+                continue;
+            }
+            pairs.push((i, c.feature));
+            let (d2, dim) = compat.joint_d2(p, pairs).unwrap();
+            if gate.accepts(d2, dim) {
+                rec(i + 1, compat, p, gate, pairs, best);
+            }
+            pairs.pop();
+        }
+    }
+    let mut best = (0, f64::INFINITY);
+    rec(0, compat, p, gate, &mut Vec::new(), &mut best);
+    if best.0 == 0 {
+        best.1 = 0.0;
+    }
+    best
+}
