@@ -371,8 +371,8 @@ fn option_changes(
     }
 }
 
-/// The report as a Markdown section.
-pub fn markdown(report: &MonteCarloReport) -> String {
+/// The report's heading: the study, or which shards a partial report merges.
+fn heading(report: &MonteCarloReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
     match &report.partial {
@@ -403,6 +403,13 @@ pub fn markdown(report: &MonteCarloReport) -> String {
             );
         }
     }
+    s
+}
+
+/// The report as a Markdown section.
+pub fn markdown(report: &MonteCarloReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = heading(report);
     let mut changed = Vec::new();
     if let (Ok(a), Ok(b)) = (
         serde_json::to_value(&report.laser_options),
